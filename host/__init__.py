@@ -1,0 +1,1 @@
+"""Host side: the ``lanner`` command line, frame I/O and (later) the transports."""

@@ -1,0 +1,47 @@
+"""Stream payloads: pixel lanes plus frame markers, like AXI4-Stream Video.
+
+Every kernel port is an :class:`amaranth.lib.stream.Signature` whose payload is a
+:func:`frame_layout`: the data of one beat plus three markers,
+
+* ``sof`` — the beat holds the first pixel of a frame (AXI4-Stream Video's ``tuser``);
+* ``eol`` — the beat holds the last pixel of a line (``tlast``);
+* ``eof`` — the beat holds the last pixel of the frame (it also has ``eol`` set).
+
+Frame geometry comes from the markers alone: the width from the first ``eol``, the height from
+``eof``. ``eof`` lets a kernel with a vertical window finish a frame without waiting for the next
+one. See ``docs/streams.md``.
+"""
+
+from amaranth.hdl import unsigned
+from amaranth.lib import data
+
+__all__ = ["frame_layout", "pixel_layout", "check_lanes"]
+
+LANES = (1, 2, 4)
+
+
+def check_lanes(lanes):
+    """Return ``lanes`` if it is a supported lane count, or raise ``ValueError``."""
+    if lanes not in LANES or isinstance(lanes, bool):
+        raise ValueError(f"Lane count must be one of {', '.join(map(str, LANES))}, not {lanes!r}")
+    return lanes
+
+
+def frame_layout(data_shape):
+    """Layout of a beat carrying ``data_shape`` and the frame markers ``sof``, ``eol``, ``eof``."""
+    return data.StructLayout({"data": data_shape, "sof": 1, "eol": 1, "eof": 1})
+
+
+def pixel_layout(bits=8, lanes=1):
+    """Layout of a pixel beat: ``lanes`` pixels of ``bits`` bits (lane 0 leftmost) and markers.
+
+    Parameters
+    ----------
+    bits : int
+        Bits per pixel: 8 for gray, 1 for binary images.
+    lanes : int
+        Pixels per beat: 1, 2 or 4. Frame widths are a multiple of it.
+    """
+    if not isinstance(bits, int) or bits <= 0:
+        raise ValueError(f"Pixel width must be a positive integer, not {bits!r}")
+    return frame_layout(data.ArrayLayout(unsigned(bits), check_lanes(lanes)))

@@ -1,0 +1,100 @@
+"""Space-variant adaptive threshold kernel, the twin of :mod:`lanner.golden.threshold`."""
+
+from amaranth.hdl import *
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+from amaranth.utils import ceil_log2
+
+from ..golden.threshold import Polarity
+from .stream import pixel_layout
+from .window import WindowGenerator
+
+__all__ = ["AdaptiveThreshold", "Polarity", "C_MIN", "C_MAX"]
+
+#: Range of the runtime offset ``c``.
+C_MIN, C_MAX = -255, 255
+
+
+class AdaptiveThreshold(wiring.Component):
+    """Marks pixels darker and/or brighter than the mean of their k×k surround by at least ``c``.
+
+    One pixel per clock per lane, border replicated; the comparison is division-free:
+    ``2k²·(p + c) <= 2S + k²`` for dark pixels, where ``S`` is the box sum, and the same on
+    ``255 - p`` and ``255k² - S`` for bright ones. Bit-exact with
+    :func:`lanner.golden.adaptive_threshold`.
+
+    Parameters
+    ----------
+    max_width : int
+        Widest frame accepted, in pixels (a multiple of ``lanes``).
+    k : int
+        Window size, odd, at least 3.
+    lanes : int
+        Pixels per beat: 1, 2 or 4.
+
+    Members
+    -------
+    i : ``In(stream.Signature(pixel_layout(8, lanes)))``
+        Gray pixels.
+    o : ``Out(stream.Signature(pixel_layout(1, lanes)))``
+        The binary image, same geometry and markers.
+    c : ``In(signed(9))``
+        Offset, from -255 to 255. Hold it (and ``polarity``) while a frame is in flight.
+    polarity : ``In(2)``
+        :class:`Polarity`: 1 dark, 2 bright, 3 both; 0 marks nothing.
+    error : ``Out(1)``
+        Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
+    """
+
+    def __init__(self, *, max_width, k, lanes=1):
+        self._k = k
+        self._window = WindowGenerator(
+            unsigned(8), k=k, max_width=max_width, lanes=lanes,
+            column=self._column, column_shape=self._column_layout(k))
+        self._lanes = lanes
+        super().__init__({
+            "i": In(stream.Signature(pixel_layout(8, lanes))),
+            "o": Out(stream.Signature(pixel_layout(1, lanes))),
+            "c": In(signed(9)),
+            "polarity": In(2),
+            "error": Out(1),
+        })
+
+    @staticmethod
+    def _column_layout(k):
+        return data.StructLayout({"sum": unsigned(ceil_log2(255 * k + 1)), "centre": unsigned(8)})
+
+    def _column(self, pixels):
+        total = Value.cast(pixels[0])
+        for pixel in pixels[1:]:
+            total = total + pixel
+        return Cat(total.as_unsigned()[:ceil_log2(255 * self._k + 1)], pixels[self._k // 2])
+
+    def elaborate(self, platform):
+        m = Module()
+        k, k2 = self._k, self._k * self._k
+        m.submodules.window = window = self._window
+        wiring.connect(m, wiring.flipped(self.i), window.i)
+        m.d.comb += [
+            self.o.valid.eq(window.o.valid),
+            window.o.ready.eq(self.o.ready),
+            self.o.p.sof.eq(window.o.p.sof),
+            self.o.p.eol.eq(window.o.p.eol),
+            self.o.p.eof.eq(window.o.p.eof),
+            self.error.eq(window.error),
+        ]
+        for lane in range(self._lanes):
+            columns = window.o.p.data[lane]
+            box = Signal(range(255 * k2 + 1), name=f"box_sum_{lane}")
+            m.d.comb += box.eq(sum(columns[e].sum for e in range(k)))
+            p = columns[k // 2].centre
+
+            def marks(p, s):
+                # p <= round(S / k²) - c, without a divider.
+                return (2 * k2) * (p + self.c) <= 2 * s + k2
+
+            dark = marks(p, box)
+            bright = marks(255 - p, 255 * k2 - box)
+            m.d.comb += self.o.p.data[lane].eq(
+                (self.polarity[0] & dark) | (self.polarity[1] & bright))
+        return m

@@ -1,0 +1,1 @@
+"""cocotb test modules, one per kernel, started by the runner in :mod:`lanner.sim.runner`."""
