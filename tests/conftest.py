@@ -1,0 +1,25 @@
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO.parent / "shared"
+HALMSTAD_FRAMES = SHARED / "data" / "real" / "halmstad" / "dev" / "frames"
+
+
+@pytest.fixture(scope="session")
+def build_root():
+    """Where simulator builds and runs (logs, waveforms) are kept after the tests."""
+    root = REPO / "build" / "tests"
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+@pytest.fixture(scope="session")
+def halmstad_frames():
+    """The real dev frames from ../shared, or a skip when the shared data is absent."""
+    frames = sorted(HALMSTAD_FRAMES.glob("*.png"))
+    if not frames:
+        pytest.skip(f"shared data not found at {HALMSTAD_FRAMES}")
+    return frames

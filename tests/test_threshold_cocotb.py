@@ -1,0 +1,57 @@
+"""The adaptive-threshold kernel in Verilator through cocotb, bit-exact against golden."""
+
+import pytest
+
+from lanner.host.data import demo_frame_path
+from lanner.rtl.threshold import AdaptiveThreshold
+from lanner.sim import runner
+
+MODULE = "lanner.sim.testbench.threshold"
+SEEDS = [1, 2, 3]
+SMALL_SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [37, 23], [23, 37]]
+
+# (k, max_width): small windows, a window far larger than the frames, and a real-frame build.
+BUILDS = {"k3": (3, 64), "k31": (31, 64), "k7_w640": (7, 640)}
+
+
+@pytest.fixture(scope="module", params=sorted(BUILDS))
+def threshold_build(request, build_root):
+    k, max_width = BUILDS[request.param]
+    dut = AdaptiveThreshold(max_width=max_width, k=k)
+    name = f"threshold_{request.param}"
+    return name, k, max_width, runner.build(dut, "threshold", build_root / name)
+
+
+def _config(k, max_width, **extra):
+    return {"k": k, "max_width": max_width, "seeds": SEEDS, "shapes": SMALL_SHAPES,
+            "real_frame": str(demo_frame_path()), **extra}
+
+
+def test_threshold_cocotb_random_frames(threshold_build, build_root):
+    name, k, max_width, build = threshold_build
+    runner.run(build, MODULE, "random_frames", _config(k, max_width),
+               build_root / name / "random_frames")
+
+
+def test_threshold_cocotb_malformed(threshold_build, build_root):
+    name, k, max_width, build = threshold_build
+    runner.run(build, MODULE, "malformed", _config(k, max_width), build_root / name / "malformed")
+
+
+def test_threshold_cocotb_real_frame(threshold_build, build_root):
+    name, k, max_width, build = threshold_build
+    if max_width < 640:
+        pytest.skip("the real frame needs a 640-wide build")
+    runner.run(build, MODULE, "real_frame", _config(k, max_width), build_root / name / "real")
+
+
+def test_threshold_cocotb_wrong_expectation_fails(threshold_build, build_root):
+    """The whole chain (testbench, checker, runner) reports a flipped golden pixel."""
+    name, k, max_width, build = threshold_build
+    run_dir = build_root / name / "wrong"
+    with pytest.raises(runner.SimulationFailed) as failure:
+        runner.run(build, MODULE, "deliberately_wrong_expectation",
+                   _config(k, max_width, flip=[4, 9]), run_dir)
+    message = str(failure.value)
+    assert "frame 0, row 4, column 9: expected" in message
+    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"
