@@ -7,8 +7,11 @@ The wave alternates raster passes over the image, each pass in place:
 * a *backward* pass does the same bottom-right to top-left (right, lower-right, down, lower-left).
 
 It starts from ``marker & mask`` and stops after the first pass that changes nothing, or after
-``max_passes`` passes, whichever comes first. The result of a converged wave is the 8-connected
-reconstruction of the marker inside the mask (``scipy.ndimage.binary_propagation``).
+``max_passes`` passes, whichever comes first. The first pass is never the last: an unchanged
+forward pass says nothing about what a backward one would reach, whereas after any later pass the
+state is already stable in the other direction, so one unchanged pass proves convergence. The
+result of a converged wave is the 8-connected reconstruction of the marker inside the mask
+(``scipy.ndimage.binary_propagation``), reached after at least two passes.
 """
 
 from typing import NamedTuple
@@ -65,7 +68,7 @@ def recall(marker, mask, max_passes=MAX_PASSES):
     mask : numpy.ndarray
         2-D bool array of the same shape.
     max_passes : int
-        Pass cap, a positive integer.
+        Pass cap, a positive integer (a converged wave needs at least 2).
 
     Returns
     -------
@@ -91,6 +94,6 @@ def recall(marker, mask, max_passes=MAX_PASSES):
             new = _forward_pass(state[::-1, ::-1], mask[::-1, ::-1])[::-1, ::-1]
         changed = not np.array_equal(new, state)
         state = new
-        if not changed:
+        if not changed and passes > 1:
             return RecallResult(state, passes, True)
     return RecallResult(state, max_passes, False)

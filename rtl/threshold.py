@@ -6,8 +6,8 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
 from ..golden.threshold import Polarity
-from .stream import pixel_layout
-from .window import WindowGenerator
+from .stream import check_lanes, pixel_layout
+from .window import WindowGenerator, check_max_width, check_window_size
 
 __all__ = ["AdaptiveThreshold", "Polarity", "C_MIN", "C_MAX"]
 
@@ -47,11 +47,9 @@ class AdaptiveThreshold(wiring.Component):
     """
 
     def __init__(self, *, max_width, k, lanes=1):
-        self._k = k
-        self._window = WindowGenerator(
-            unsigned(8), k=k, max_width=max_width, lanes=lanes,
-            column=self._column, column_shape=self._column_layout(k))
-        self._lanes = lanes
+        self._k = check_window_size(k)
+        self._lanes = check_lanes(lanes)
+        self._max_width = check_max_width(max_width, lanes)
         super().__init__({
             "i": In(stream.Signature(pixel_layout(8, lanes))),
             "o": Out(stream.Signature(pixel_layout(1, lanes))),
@@ -73,7 +71,9 @@ class AdaptiveThreshold(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         k, k2 = self._k, self._k * self._k
-        m.submodules.window = window = self._window
+        m.submodules.window = window = WindowGenerator(
+            unsigned(8), k=k, max_width=self._max_width, lanes=self._lanes,
+            column=self._column, column_shape=self._column_layout(k))
         wiring.connect(m, wiring.flipped(self.i), window.i)
         m.d.comb += [
             self.o.valid.eq(window.o.valid),

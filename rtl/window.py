@@ -31,16 +31,25 @@ from .stream import check_lanes, frame_layout
 __all__ = ["LineBuffer", "HorizontalWindow", "WindowGenerator"]
 
 
-def _check_k(k):
+def check_window_size(k):
     if not isinstance(k, int) or isinstance(k, bool) or k < 3 or k % 2 == 0:
         raise ValueError(f"Window size must be an odd integer of at least 3, not {k!r}")
     return k
 
 
-def _check_positive(value, name):
+def check_positive(value, name):
     if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
         raise ValueError(f"{name} must be a positive integer, not {value!r}")
     return value
+
+
+def check_max_width(max_width, lanes):
+    """Return ``max_width`` if it is a positive multiple of ``lanes``, or raise ``ValueError``."""
+    check_positive(max_width, "Maximum width")
+    if max_width % lanes:
+        raise ValueError(f"Maximum width must be a multiple of the lane count {lanes}, "
+                         f"not {max_width}")
+    return max_width
 
 
 class _Phase(enum.Enum, shape=2):
@@ -75,8 +84,8 @@ class LineBuffer(wiring.Component):
 
     def __init__(self, beat_shape, *, k, max_beats):
         self._beat_shape = beat_shape
-        self._k = _check_k(k)
-        self._max_beats = _check_positive(max_beats, "Maximum line length")
+        self._k = check_window_size(k)
+        self._max_beats = check_positive(max_beats, "Maximum line length")
         super().__init__({
             "i": In(stream.Signature(frame_layout(beat_shape))),
             "o": Out(stream.Signature(frame_layout(data.ArrayLayout(beat_shape, k)))),
@@ -205,7 +214,7 @@ class HorizontalWindow(wiring.Component):
 
     def __init__(self, column_shape, *, k, lanes=1):
         self._column_shape = column_shape
-        self._k = _check_k(k)
+        self._k = check_window_size(k)
         self._lanes = check_lanes(lanes)
         lane_layout = data.ArrayLayout(column_shape, lanes)
         window_layout = data.ArrayLayout(data.ArrayLayout(column_shape, k), lanes)
@@ -311,20 +320,17 @@ class WindowGenerator(wiring.Component):
     """
 
     def __init__(self, pixel_shape, *, k, max_width, lanes=1, column=None, column_shape=None):
-        self._k = _check_k(k)
+        self._k = check_window_size(k)
         self._lanes = check_lanes(lanes)
-        _check_positive(max_width, "Maximum width")
-        if max_width % lanes:
-            raise ValueError(f"Maximum width must be a multiple of the lane count {lanes}, "
-                             f"not {max_width}")
+        check_max_width(max_width, lanes)
         if (column is None) != (column_shape is None):
             raise ValueError("A column function needs its column shape, and the other way round")
         if column is None:
             column, column_shape = Cat, data.ArrayLayout(pixel_shape, k)
         self._column = column
-        self._line_buffer = LineBuffer(data.ArrayLayout(pixel_shape, lanes),
-                                       k=k, max_beats=max_width // lanes)
-        self._horizontal = HorizontalWindow(column_shape, k=k, lanes=lanes)
+        self._pixel_shape = pixel_shape
+        self._column_shape = column_shape
+        self._max_width = max_width
         super().__init__({
             "i": In(stream.Signature(frame_layout(data.ArrayLayout(pixel_shape, lanes)))),
             "o": Out(stream.Signature(frame_layout(
@@ -334,8 +340,11 @@ class WindowGenerator(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        m.submodules.line_buffer = lb = self._line_buffer
-        m.submodules.horizontal = hw = self._horizontal
+        m.submodules.line_buffer = lb = LineBuffer(
+            data.ArrayLayout(self._pixel_shape, self._lanes), k=self._k,
+            max_beats=self._max_width // self._lanes)
+        m.submodules.horizontal = hw = HorizontalWindow(self._column_shape, k=self._k,
+                                                        lanes=self._lanes)
         wiring.connect(m, wiring.flipped(self.i), lb.i)
         wiring.connect(m, hw.o, wiring.flipped(self.o))
         m.d.comb += [

@@ -39,3 +39,56 @@ async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000):
             idle += 1
     ctx.set(stream.ready, 0)
     return beats
+
+
+def run_stream_kernel(make_dut, beats, *, in_layout, out_layout, count, seed, gaps=(0.0, 0.0),
+                      setup=None, idle_limit=10_000, vcd=None):
+    """Simulate a kernel with one input and one output stream; return the output beats.
+
+    ``make_dut()`` builds a fresh kernel, ``setup(ctx, dut)`` drives its runtime inputs, and
+    ``vcd`` (a path) records a waveform.
+    """
+    import random
+
+    from amaranth.sim import Simulator
+
+    dut = make_dut()
+    received = []
+
+    async def source(ctx):
+        if setup is not None:
+            setup(ctx, dut)
+        await send(ctx, dut.i, in_layout, beats, random.Random(seed), gaps[0])
+
+    async def sink(ctx):
+        received.extend(await receive(ctx, dut.o, out_layout, count, random.Random(seed + 1000),
+                                      gaps[1], idle_limit))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source, background=True)
+    sim.add_testbench(sink)
+    if vcd is None:
+        sim.run()
+    else:
+        with sim.write_vcd(str(vcd)):
+            sim.run()
+    return received
+
+
+def check_stream_kernel(make_dut, frames, expected, *, vcd, lanes=1, **kwargs):
+    """Run frames through a kernel and compare with ``expected``, bit for bit.
+
+    On a mismatch the same run is repeated with a waveform written to ``vcd``, and the
+    :class:`~lanner.sim.frames.FrameMismatch` names its location and the waveform.
+    """
+    from .frames import FrameMismatch, check_beats, frame_beats
+
+    beats = [b for f in frames for b in frame_beats(f, lanes)]
+    count = sum(len(frame_beats(e, lanes)) for e in expected)
+    received = run_stream_kernel(make_dut, beats, count=count, **kwargs)
+    try:
+        check_beats(expected, received, lanes)
+    except FrameMismatch as mismatch:
+        run_stream_kernel(make_dut, beats, count=count, vcd=vcd, **kwargs)
+        raise FrameMismatch(f"{mismatch} (waveform: {vcd})") from None

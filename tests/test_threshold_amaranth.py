@@ -1,0 +1,74 @@
+# amaranth: UnusedElaboratable=no
+"""The adaptive-threshold kernel in Amaranth's simulator: the fast path, lanes 1, 2 and 4."""
+
+import numpy as np
+import pytest
+
+from lanner.golden import Polarity, adaptive_threshold
+from lanner.rtl.stream import pixel_layout
+from lanner.rtl.threshold import AdaptiveThreshold
+from lanner.sim.amaranth_stream import check_stream_kernel
+from lanner.sim.frames import FrameMismatch
+
+SEEDS = [1, 2, 3]
+GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+
+
+def frames_for(rng, lanes):
+    shapes = [(1, 4), (7, 4), (5, 12), (13, 8), (3, 36)] if lanes > 1 else \
+             [(1, 1), (7, 3), (3, 7), (1, 9), (9, 1), (13, 11)]
+    frames = [rng.integers(0, 256, s, dtype=np.uint8) for s in shapes]
+    frames.append(np.zeros(shapes[-1], np.uint8))
+    frames.append(np.full(shapes[-1], 255, np.uint8))
+    return frames
+
+
+def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=64):
+    if expected is None:
+        expected = [adaptive_threshold(f, k, c, polarity).astype(int) for f in frames]
+
+    def setup(ctx, dut):
+        ctx.set(dut.c, c)
+        ctx.set(dut.polarity, int(polarity))
+
+    check_stream_kernel(
+        lambda: AdaptiveThreshold(max_width=max_width, k=k, lanes=lanes), frames, expected,
+        lanes=lanes, in_layout=pixel_layout(8, lanes), out_layout=pixel_layout(1, lanes),
+        seed=seed, gaps=GAPS[seed % 3], setup=setup, vcd=tmp_path / "threshold.vcd",
+        idle_limit=4000)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("k", [3, 5, 9])
+def test_threshold_amaranth_lanes1(seed, k, tmp_path):
+    rng = np.random.default_rng(seed)
+    c = int(rng.integers(-10, 11))
+    run(frames_for(rng, 1), k, c, Polarity.BOTH, seed, 1, tmp_path)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("lanes, k", [(2, 3), (2, 7), (4, 3), (4, 9)])
+def test_threshold_amaranth_multilane(seed, lanes, k, tmp_path):
+    rng = np.random.default_rng(seed)
+    run(frames_for(rng, lanes), k, 4, Polarity.DARK, seed, lanes, tmp_path)
+
+
+def test_threshold_amaranth_wrong_expectation_fails(tmp_path):
+    frame = np.random.default_rng(7).integers(0, 256, (7, 11), dtype=np.uint8)
+    expected = adaptive_threshold(frame, 3, 3).astype(int)
+    expected[5, 2] ^= 1
+    with pytest.raises(FrameMismatch, match=r"frame 0, row 5, column 2: expected \d, got \d"):
+        run([frame], 3, 3, Polarity.DARK, 1, 1, tmp_path, expected=[expected])
+    assert (tmp_path / "threshold.vcd").stat().st_size > 0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(max_width=64, k=4), "odd integer of at least 3, not 4"),
+    (dict(max_width=64, k=1), "odd integer of at least 3, not 1"),
+    (dict(max_width=0, k=3), "Maximum width must be a positive integer, not 0"),
+    (dict(max_width=63, k=3, lanes=2), "multiple of the lane count 2"),
+    (dict(max_width=64, k=3, lanes=3), "Lane count must be one of 1, 2, 4, not 3"),
+])
+def test_threshold_rejects_bad_build_parameters(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        AdaptiveThreshold(**kwargs)
