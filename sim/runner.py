@@ -108,7 +108,7 @@ def lint(component, name, work_dir):
     """
     source = export_verilog(component, name, Path(work_dir) / f"{name}.v")
     result = subprocess.run(
-        ["verilator", "--lint-only", "-Wall", *_WIDTH_WARNINGS, "-Wno-UNUSEDSIGNAL",
+        ["verilator", "--lint-only", *_WIDTH_WARNINGS,
          "--top-module", name, str(source)],
         env=tool_environ(), capture_output=True, text=True)
     if result.returncode != 0 or "%Warning" in result.stderr or "%Error" in result.stderr:

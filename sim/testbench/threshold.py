@@ -168,3 +168,24 @@ async def deliberately_wrong_expectation(dut):
     row, col = cfg["flip"]
     expected[row, col] ^= 1
     await tb.run([frame], 3, Polarity.DARK, expected=[expected])
+
+
+@cocotb.test()
+async def stream_frame(dut):
+    """Stream ``input`` (a .npy gray frame) through the kernel; save the binary image to ``output``.
+
+    No comparison here: the caller (``lanner demo``) compares with the golden model itself.
+    """
+    cfg = config()
+    image = np.load(cfg["input"])
+    tb = TB(dut)
+    tb.seed(cfg["seeds"][0])
+    tb.source.gap = tb.sink.gap = cfg.get("gap", 0.0)
+    await tb.reset()
+    dut.c.value = cfg["c"]
+    dut.polarity.value = cfg["polarity"]
+    tb.source.send(frame_beats(image))
+    beats = await tb.sink.recv(image.size, idle_limit=tb.idle_limit())
+    assert len(beats) == image.size, f"{len(beats)} of {image.size} pixels came out"
+    assert beats[0]["sof"] and beats[-1]["eof"], "output frame markers missing"
+    np.save(cfg["output"], np.array([b["data"][0] for b in beats], np.uint8).reshape(image.shape))

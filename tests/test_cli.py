@@ -1,0 +1,25 @@
+"""The ``lanner`` command line as a user runs it."""
+
+import json
+import subprocess
+import sys
+
+from lanner.host.cli import main
+
+
+def test_demo_runs_and_agrees(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "golden and gateware agree on all 327680 pixels" in out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["agree"] and summary["mismatches"] == 0
+    target = summary["target"]
+    assert target is not None and 399 <= target["x"] <= 465 and 338 <= target["y"] <= 374
+    assert (tmp_path / "threshold.png").stat().st_size > 0
+
+
+def test_unknown_command_is_a_one_line_error():
+    result = subprocess.run([sys.executable, "-m", "lanner.host.cli", "fly"],
+                            capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "invalid choice: 'fly'" in result.stderr and "Traceback" not in result.stderr

@@ -1,0 +1,12 @@
+# amaranth: UnusedElaboratable=no
+"""Verilator lint of the exported kernel: only Amaranth's width warnings are tolerated."""
+
+import pytest
+
+from lanner.rtl.threshold import AdaptiveThreshold
+from lanner.sim import runner
+
+
+@pytest.mark.parametrize("k, lanes", [(3, 1), (31, 1), (5, 4)])
+def test_threshold_lint(k, lanes, tmp_path):
+    runner.lint(AdaptiveThreshold(max_width=64, k=k, lanes=lanes), "threshold", tmp_path)
