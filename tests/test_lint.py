@@ -1,8 +1,9 @@
 # amaranth: UnusedElaboratable=no
-"""Verilator lint of the exported kernel: only Amaranth's width warnings are tolerated."""
+"""Verilator lint of the exported kernels: only Amaranth's width warnings are tolerated."""
 
 import pytest
 
+from lanner.rtl.morph import OPERATIONS, Morph
 from lanner.rtl.threshold import AdaptiveThreshold
 from lanner.sim import runner
 
@@ -10,3 +11,8 @@ from lanner.sim import runner
 @pytest.mark.parametrize("k, lanes", [(3, 1), (31, 1), (5, 4)])
 def test_threshold_lint(k, lanes, tmp_path):
     runner.lint(AdaptiveThreshold(max_width=64, k=k, lanes=lanes), "threshold", tmp_path)
+
+
+@pytest.mark.parametrize("operation", OPERATIONS)
+def test_morph_lint(operation, tmp_path):
+    runner.lint(Morph(operation=operation, max_width=64), "morph", tmp_path)

@@ -1,0 +1,131 @@
+"""The testbench shared by every one-input, one-output pixel kernel.
+
+A kernel's cocotb module supplies its golden function and its runtime-input setup; this module
+drives frames under random backpressure, checks every output bit and the markers, and runs the
+malformed-frame and deliberately-wrong checks the same way for every kernel.
+"""
+
+import cocotb
+import numpy as np
+from cocotb.triggers import ClockCycles, FallingEdge
+
+from lanner.rtl.stream import pixel_layout
+from lanner.sim.cocotb_stream import StreamSink, StreamSource, config, reset, start_clock
+from lanner.sim.frames import FrameMismatch, check_beats, frame_beats
+
+# (input gap, output gap) per seed: balanced, starved input, throttled output.
+GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+
+
+class KernelTB:
+    """Source on ``i``, sink (with its monitor) on ``o``, and a counter of ``error`` pulses.
+
+    Parameters
+    ----------
+    golden : callable
+        ``golden(frame, **runtime) -> expected frame`` (ints).
+    setup : callable
+        ``setup(dut, **runtime)`` drives the kernel's runtime inputs.
+    in_bits, out_bits : int
+        Bits per pixel of the input and output streams.
+    window : int
+        The kernel's largest window, for the idle timeouts.
+    """
+
+    def __init__(self, dut, *, golden, setup, in_bits, out_bits, window):
+        self.dut = dut
+        self.cfg = config()
+        self.golden = golden
+        self.setup = setup
+        self.window = window
+        start_clock(dut)
+        self.source = StreamSource(dut, "i", pixel_layout(in_bits))
+        self.sink = StreamSink(dut, "o", pixel_layout(out_bits))
+        self.errors = 0
+        cocotb.start_soon(self._count_errors())
+
+    async def _count_errors(self):
+        while True:
+            await FallingEdge(self.dut.clk)
+            self.errors += int(self.dut.error.value)
+
+    def seed(self, seed):
+        """Reseed the gap generators; each seed also has its own input and output gap rates."""
+        self.source.gap, self.sink.gap = GAPS[seed % len(GAPS)]
+        self.source.seed(seed)
+        self.sink.seed(seed + 1000)
+
+    async def reset(self, **runtime):
+        self.setup(self.dut, **runtime)
+        await reset(self.dut)
+
+    def idle_limit(self):
+        r = self.window // 2
+        return 8 * (r + 1) * (self.cfg["max_width"] + r) + 1000
+
+    async def run(self, frames, expected=None, **runtime):
+        """Send frames with one runtime setting, receive and compare with golden (or ``expected``)."""
+        self.setup(self.dut, **runtime)
+        if expected is None:
+            expected = [self.golden(f, **runtime) for f in frames]
+        count = sum(f.size for f in frames)
+        self.source.send([b for f in frames for b in frame_beats(f)])
+        beats = await self.sink.recv(count, idle_limit=self.idle_limit())
+        check_beats(expected, beats)
+        await ClockCycles(self.dut.clk, 2 * self.window)
+        assert self.sink.empty(), "surplus output beats"
+        assert self.source.idle()
+
+    async def malformed(self, make_frame, seed, **runtime):
+        """Each malformed input pulses ``error``; the good frame after it comes out exact."""
+        rng = np.random.default_rng(seed)
+        for name, bad in malformed_sequences(make_frame, rng, self.cfg["max_width"]):
+            good = make_frame(rng, 9, 13)
+            errors = self.errors
+            self.source.send(bad + frame_beats(good))
+            await self.source.wait_idle(self.idle_limit() * 4)
+            # The broken frame never carries `eof`, so the first one ends the good frame.
+            beats = []
+            while not (beats and beats[-1]["eof"]):
+                more = await self.sink.recv(1, idle_limit=self.idle_limit())
+                if not more:
+                    break
+                beats += more
+            await ClockCycles(self.dut.clk, 2 * self.window)
+            assert self.sink.empty(), f"{name}: surplus output beats"
+            assert self.errors > errors, f"{name}: no error pulse"
+            # The broken frame never completes; the good one is exact from its `sof` on.
+            starts = [n for n, b in enumerate(beats) if b["sof"]]
+            assert starts, f"{name}: the good frame after it never started"
+            assert not any(b["eof"] for b in beats[:starts[-1]]), f"{name}: broken frame completed"
+            try:
+                check_beats([self.golden(good, **runtime)], beats[starts[-1]:])
+            except FrameMismatch as mismatch:
+                raise FrameMismatch(f"good frame after {name}: {mismatch}") from None
+
+
+def malformed_sequences(make_frame, rng, max_width, rows=9, cols=13):
+    """(name, beats) of each kind of malformed input of ``docs/malformed.md``."""
+    beats = frame_beats(make_frame(rng, rows, cols))
+    early_eol = [dict(b) for b in beats]
+    early_eol[cols + 2]["eol"] = 1
+    late_eol = [dict(b) for b in beats]
+    late_eol[2 * cols - 1]["eol"] = 0
+    eof_without_eol = [dict(b) for b in beats]
+    eof_without_eol[cols + 1]["eof"] = 1
+    return [
+        ("early eol", early_eol),
+        ("late eol", late_eol),
+        ("truncated frame (next sof mid-frame)", beats[: len(beats) // 2]),
+        ("missing sof", beats[1:]),
+        ("stray beats between frames", [dict(b, sof=0, eol=0, eof=0) for b in beats[:5]]),
+        ("eof without eol", eof_without_eol),
+        ("frame wider than the maximum", frame_beats(make_frame(rng, 2, max_width + 3))),
+    ]
+
+
+async def deliberately_wrong(tb, frame, flip, **runtime):
+    """Compare against golden with the pixel at ``flip`` (row, column) inverted: must FAIL."""
+    expected = tb.golden(frame, **runtime)
+    expected[tuple(flip)] ^= 1
+    await tb.run([frame], expected=[expected], **runtime)
