@@ -4,7 +4,7 @@ from amaranth.hdl import *
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from .stream import check_lanes, pixel_layout
+from .stream import check_lanes, map_beats, pixel_layout
 from .window import WindowGenerator, check_max_width
 
 __all__ = ["Morph", "OPERATIONS"]
@@ -30,14 +30,8 @@ class _Window3(wiring.Component):
         m.submodules.window = window = WindowGenerator(unsigned(1), k=3, max_width=self._max_width,
                                                        lanes=self._lanes)
         wiring.connect(m, wiring.flipped(self.i), window.i)
-        m.d.comb += [
-            self.o.valid.eq(window.o.valid),
-            window.o.ready.eq(self.o.ready),
-            self.o.p.sof.eq(window.o.p.sof),
-            self.o.p.eol.eq(window.o.p.eol),
-            self.o.p.eof.eq(window.o.p.eof),
-            self.error.eq(window.error),
-        ]
+        map_beats(m, window.o, wiring.flipped(self.o))
+        m.d.comb += self.error.eq(window.error)
         for lane in range(self._lanes):
             bits = window.o.p.data[lane].as_value()
             # Replicating the border is exact here: in a 3×3 window every replicated pixel is a

@@ -15,7 +15,7 @@ one. See ``docs/streams.md``.
 from amaranth.hdl import unsigned
 from amaranth.lib import data
 
-__all__ = ["frame_layout", "pixel_layout", "check_lanes"]
+__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats"]
 
 LANES = (1, 2, 4)
 
@@ -45,3 +45,15 @@ def pixel_layout(bits=8, lanes=1):
     if not isinstance(bits, int) or bits <= 0:
         raise ValueError(f"Pixel width must be a positive integer, not {bits!r}")
     return frame_layout(data.ArrayLayout(unsigned(bits), check_lanes(lanes)))
+
+
+def map_beats(m, source, sink):
+    """Connect ``source`` to ``sink`` beat for beat, markers included, leaving the data to the
+    caller: the handshake and frame markers of a combinational stage that transforms pixels."""
+    m.d.comb += [
+        sink.valid.eq(source.valid),
+        source.ready.eq(sink.ready),
+        sink.p.sof.eq(source.p.sof),
+        sink.p.eol.eq(source.p.eol),
+        sink.p.eof.eq(source.p.eof),
+    ]

@@ -6,7 +6,7 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
 from ..golden.threshold import Polarity
-from .stream import check_lanes, pixel_layout
+from .stream import check_lanes, map_beats, pixel_layout
 from .window import WindowGenerator, check_max_width, check_window_size
 
 __all__ = ["AdaptiveThreshold", "Polarity", "C_MIN", "C_MAX"]
@@ -75,14 +75,8 @@ class AdaptiveThreshold(wiring.Component):
             unsigned(8), k=k, max_width=self._max_width, lanes=self._lanes,
             column=self._column, column_shape=self._column_layout(k))
         wiring.connect(m, wiring.flipped(self.i), window.i)
-        m.d.comb += [
-            self.o.valid.eq(window.o.valid),
-            window.o.ready.eq(self.o.ready),
-            self.o.p.sof.eq(window.o.p.sof),
-            self.o.p.eol.eq(window.o.p.eol),
-            self.o.p.eof.eq(window.o.p.eof),
-            self.error.eq(window.error),
-        ]
+        map_beats(m, window.o, wiring.flipped(self.o))
+        m.d.comb += self.error.eq(window.error)
         for lane in range(self._lanes):
             columns = window.o.p.data[lane]
             box = Signal(range(255 * k2 + 1), name=f"box_sum_{lane}")

@@ -26,7 +26,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
-from .stream import check_lanes, frame_layout
+from .stream import check_lanes, frame_layout, map_beats
 
 __all__ = ["LineBuffer", "HorizontalWindow", "WindowGenerator"]
 
@@ -347,14 +347,8 @@ class WindowGenerator(wiring.Component):
                                                         lanes=self._lanes)
         wiring.connect(m, wiring.flipped(self.i), lb.i)
         wiring.connect(m, hw.o, wiring.flipped(self.o))
-        m.d.comb += [
-            hw.i.valid.eq(lb.o.valid),
-            lb.o.ready.eq(hw.i.ready),
-            hw.i.p.sof.eq(lb.o.p.sof),
-            hw.i.p.eol.eq(lb.o.p.eol),
-            hw.i.p.eof.eq(lb.o.p.eof),
-            self.error.eq(lb.error),
-        ]
+        map_beats(m, lb.o, hw.i)
+        m.d.comb += self.error.eq(lb.error)
         for lane in range(self._lanes):
             pixels = [lb.o.p.data[e][lane] for e in range(self._k)]
             m.d.comb += hw.i.p.data[lane].eq(self._column(pixels))
