@@ -1,4 +1,4 @@
-"""Data bundled with lanner: a real sky frame with an aircraft (CC0, see ``data/README.md``)."""
+"""Data bundled with lanner: a real sky frame with an aircraft (CC0, see ``assets/README.md``)."""
 
 from importlib.resources import files
 
@@ -11,4 +11,4 @@ DEMO_LABEL = (399.01, 338.11, 65.74, 35.36)
 
 def demo_frame_path():
     """Path of the bundled demo frame."""
-    return files(__package__).joinpath("data", DEMO_FRAME)
+    return files(__package__).joinpath("assets", DEMO_FRAME)
