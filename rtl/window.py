@@ -21,11 +21,12 @@ lines of a frame produce no output. Malformed input is described in ``docs/malfo
 """
 
 from amaranth.hdl import *
-from amaranth.lib import data, enum, stream, wiring
+from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
+from .frame import FramePosition
 from .stream import check_lanes, frame_layout, map_beats
 
 __all__ = ["LineBuffer", "HorizontalWindow", "WindowGenerator"]
@@ -50,13 +51,6 @@ def check_max_width(max_width, lanes):
         raise ValueError(f"Maximum width must be a multiple of the lane count {lanes}, "
                          f"not {max_width}")
     return max_width
-
-
-class _Phase(enum.Enum, shape=2):
-    IDLE = 0     # between frames, in sync: a beat without `sof` is an error
-    RUN = 1      # inside a frame
-    FLUSH = 2    # after `eof`: virtual lines for the bottom border
-    DISCARD = 3  # after an error: drop beats until the next `sof`
 
 
 class LineBuffer(wiring.Component):
@@ -110,50 +104,46 @@ class LineBuffer(wiring.Component):
                                             depth=self._max_beats, init=[])
         wr = lines.write_port()
         rd = lines.read_port(transparent_for=(wr,))
+        m.submodules.position = position = FramePosition(max_beats=self._max_beats)
 
-        phase = Signal(_Phase)
-        col = Signal(range(self._max_beats))
-        last_col = Signal(range(self._max_beats))
-        first_line = Signal()
-        lines_done = Signal(range(r + 2))  # lines stepped through this frame, saturating at r+1
+        flushing = Signal()                 # after `eof`: virtual lines for the bottom border
+        virtual_col = Signal(range(self._max_beats))
         virtual_left = Signal(range(r + 1))
+        lines_done = Signal(range(r + 2))   # lines stepped through this frame, saturating at r+1
 
         can_step = ~o.valid | o.ready
-        flushing = phase == _Phase.FLUSH
         m.d.comb += i.ready.eq(~flushing & can_step)
         accept = i.valid & i.ready
-        restart = accept & i.p.sof                      # a `sof` always starts a new frame
-        beat = accept & ~i.p.sof & (phase == _Phase.RUN)
-        stray = accept & ~i.p.sof & (phase == _Phase.IDLE)
+        m.d.comb += [
+            position.beat.eq(accept),
+            position.sof.eq(i.p.sof),
+            position.eol.eq(i.p.eol),
+            position.eof.eq(i.p.eof),
+            self.error.eq(position.error),
+        ]
+        real = position.ok
         virtual = flushing & can_step
+        step = real | virtual
 
-        # Position of this step; a `sof` beat is the first beat of the first line.
-        cur_col = Mux(restart, 0, col)
-        cur_first = restart | first_line
-        cur_done = Mux(restart, 0, lines_done)
-        line_end = Mux(cur_first, i.p.eol, col == last_col)
-        bad = Mux(cur_first,
-                  (cur_col == self._max_beats - 1) & ~i.p.eol,   # first line too long
-                  i.p.eol != (col == last_col))                  # early or late `eol`
-        bad |= i.p.eof & ~i.p.eol
-        real = restart | beat
-        good = (real & ~bad) | virtual
+        cur_col = Mux(flushing, virtual_col, position.x)
+        cur_done = Mux(accept & i.p.sof, 0, lines_done)
+        line_end = Mux(flushing, virtual_col == position.last_x, i.p.eol)
+        next_col = Mux(line_end, 0, cur_col + 1)
 
         pixel = Mux(flushing, rd.data[0], i.p.data)
-        with m.If(cur_first):
-            m.d.comb += wr.data.eq(Cat(*([pixel] * (k - 1))))
+        with m.If(~flushing & position.first_line):
+            m.d.comb += wr.data.eq(Cat(*([pixel] * (k - 1))))   # top border: fill every slot
         with m.Else():
             m.d.comb += wr.data.eq(Cat(pixel, *(rd.data[s] for s in range(k - 2))))
-        next_col = Mux(line_end, 0, cur_col + 1)
         m.d.comb += [
             wr.addr.eq(cur_col),
-            wr.en.eq(good),
-            rd.addr.eq(Mux(good, next_col, col)),
+            wr.en.eq(step),
+            rd.addr.eq(Mux(step, next_col, cur_col)),
         ]
 
         with m.If(o.ready):
             m.d.sync += o.valid.eq(0)
-        with m.If(good & (cur_done >= r)):
+        with m.If(step & (cur_done >= r)):
             m.d.sync += [
                 o.valid.eq(1),
                 o.p.data.eq(Cat(*(rd.data[s] for s in reversed(range(k - 1))), pixel)),
@@ -162,32 +152,19 @@ class LineBuffer(wiring.Component):
                 o.p.eof.eq(flushing & (virtual_left == 1) & line_end),
             ]
 
-        m.d.sync += self.error.eq((real & bad) | (restart & (phase == _Phase.RUN)) | stray)
-
-        with m.If(real & bad):
-            m.d.sync += [phase.eq(_Phase.DISCARD), col.eq(0)]
-        with m.Elif(stray):
-            m.d.sync += phase.eq(_Phase.DISCARD)
-        with m.Elif(good):
-            m.d.sync += col.eq(next_col)
+        with m.If(step):
             with m.If(line_end):
-                m.d.sync += [
-                    first_line.eq(0),
-                    lines_done.eq(Mux(cur_done == r + 1, r + 1, cur_done + 1)),
-                ]
-                with m.If(cur_first):
-                    m.d.sync += last_col.eq(cur_col)
+                m.d.sync += lines_done.eq(Mux(cur_done == r + 1, r + 1, cur_done + 1))
             with m.Else():
-                m.d.sync += [first_line.eq(cur_first), lines_done.eq(cur_done)]
-            with m.If(real):
-                with m.If(i.p.eof):
-                    m.d.sync += [phase.eq(_Phase.FLUSH), virtual_left.eq(r)]
-                with m.Else():
-                    m.d.sync += phase.eq(_Phase.RUN)
-            with m.Elif(line_end):
+                m.d.sync += lines_done.eq(cur_done)
+        with m.If(real & i.p.eof):
+            m.d.sync += [flushing.eq(1), virtual_left.eq(r), virtual_col.eq(0)]
+        with m.If(virtual):
+            m.d.sync += virtual_col.eq(next_col)
+            with m.If(line_end):
                 m.d.sync += virtual_left.eq(virtual_left - 1)
                 with m.If(virtual_left == 1):
-                    m.d.sync += phase.eq(_Phase.IDLE)
+                    m.d.sync += flushing.eq(0)
         return m
 
 

@@ -6,7 +6,7 @@ in-process tests of a kernel.
 
 from .frames import pack, unpack
 
-__all__ = ["send", "receive"]
+__all__ = ["send", "receive", "run_stream_kernel", "run_record_kernel", "check_stream_kernel"]
 
 
 async def send(ctx, stream, layout, beats, rng, gap=0.0):
@@ -74,6 +74,40 @@ def run_stream_kernel(make_dut, beats, *, in_layout, out_layout, count, seed, ga
         with sim.write_vcd(str(vcd)):
             sim.run()
     return received
+
+
+def run_record_kernel(make_dut, frames, *, lanes=1, in_layout, out_layout, seed, gaps=(0.0, 0.0),
+                      setup=None, idle_limit=10_000):
+    """Simulate a kernel that emits one record per frame; return the records (dicts).
+
+    ``setup(ctx, dut, n)`` drives the runtime inputs for frame ``n`` before it is sent.
+    """
+    import random
+
+    from amaranth.sim import Simulator
+
+    from .frames import frame_beats
+
+    dut = make_dut()
+    records = []
+
+    async def source(ctx):
+        rng = random.Random(seed)
+        for n, frame in enumerate(frames):
+            if setup is not None:
+                setup(ctx, dut, n)
+            await send(ctx, dut.i, in_layout, frame_beats(frame, lanes), rng, gaps[0])
+
+    async def sink(ctx):
+        records.extend(await receive(ctx, dut.o, out_layout, len(frames), random.Random(seed + 1000),
+                                     gaps[1], idle_limit))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source, background=True)
+    sim.add_testbench(sink)
+    sim.run()
+    return records
 
 
 def check_stream_kernel(make_dut, frames, expected, *, vcd, lanes=1, **kwargs):

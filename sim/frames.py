@@ -8,7 +8,7 @@ import numpy as np
 from amaranth.hdl import Shape
 from amaranth.lib import data
 
-__all__ = ["FrameMismatch", "frame_beats", "pack", "unpack", "check_beats"]
+__all__ = ["FrameMismatch", "frame_beats", "pack", "unpack", "check_beats", "check_records"]
 
 
 class FrameMismatch(AssertionError):
@@ -94,3 +94,20 @@ def check_beats(expected_frames, beats, lanes=1):
     if len(beats) > len(expected):
         raise FrameMismatch(f"{len(beats) - len(expected)} beats more than expected "
                             f"after {len(expected_frames)} frames, first {beats[len(expected)]}")
+
+
+def check_records(expected, records):
+    """Compare per-frame records (dicts) with the expected ones, field by field.
+
+    Raises
+    ------
+    FrameMismatch
+        At the first difference, naming the frame and the field, or a missing or surplus record.
+    """
+    for f, (want, got) in enumerate(zip(expected, records)):
+        for field, value in want.items():
+            if got.get(field) != value:
+                raise FrameMismatch(f"frame {f}, record field {field}: expected {value}, "
+                                    f"got {got.get(field)}")
+    if len(records) != len(expected):
+        raise FrameMismatch(f"expected {len(expected)} records, got {len(records)}")

@@ -11,7 +11,7 @@ from cocotb.triggers import ClockCycles, FallingEdge
 
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.cocotb_stream import StreamSink, StreamSource, config, reset, start_clock
-from lanner.sim.frames import FrameMismatch, check_beats, frame_beats
+from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats
 
 # (input gap, output gap) per seed: balanced, starved input, throttled output.
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
@@ -23,24 +23,30 @@ class KernelTB:
     Parameters
     ----------
     golden : callable
-        ``golden(frame, **runtime) -> expected frame`` (ints).
+        ``golden(frame, **runtime)``: the expected frame (ints), or with ``out_layout`` the
+        expected record (a dict).
     setup : callable
         ``setup(dut, **runtime)`` drives the kernel's runtime inputs.
-    in_bits, out_bits : int
-        Bits per pixel of the input and output streams.
+    in_bits : int
+        Bits per pixel of the input stream.
+    out_bits : int
+        Bits per pixel of the output stream, for kernels that output frames.
+    out_layout : Layout
+        Layout of the output records, for kernels that output one record per frame.
     window : int
         The kernel's largest window, for the idle timeouts.
     """
 
-    def __init__(self, dut, *, golden, setup, in_bits, out_bits, window):
+    def __init__(self, dut, *, golden, setup, in_bits, window, out_bits=None, out_layout=None):
         self.dut = dut
         self.cfg = config()
         self.golden = golden
         self.setup = setup
         self.window = window
+        self.records = out_layout is not None
         start_clock(dut)
         self.source = StreamSource(dut, "i", pixel_layout(in_bits))
-        self.sink = StreamSink(dut, "o", pixel_layout(out_bits))
+        self.sink = StreamSink(dut, "o", out_layout if self.records else pixel_layout(out_bits))
         self.errors = 0
         cocotb.start_soon(self._count_errors())
 
@@ -68,13 +74,19 @@ class KernelTB:
         self.setup(self.dut, **runtime)
         if expected is None:
             expected = [self.golden(f, **runtime) for f in frames]
-        count = sum(f.size for f in frames)
+        count = len(frames) if self.records else sum(f.size for f in frames)
         self.source.send([b for f in frames for b in frame_beats(f)])
         beats = await self.sink.recv(count, idle_limit=self.idle_limit())
-        check_beats(expected, beats)
+        self.check(expected, beats)
         await ClockCycles(self.dut.clk, 2 * self.window)
         assert self.sink.empty(), "surplus output beats"
         assert self.source.idle()
+
+    def check(self, expected, beats):
+        if self.records:
+            check_records(expected, beats)
+        else:
+            check_beats(expected, beats)
 
     async def malformed(self, make_frame, seed, **runtime):
         """Each malformed input pulses ``error``; the good frame after it comes out exact."""
@@ -84,9 +96,9 @@ class KernelTB:
             errors = self.errors
             self.source.send(bad + frame_beats(good))
             await self.source.wait_idle(self.idle_limit() * 4)
-            # The broken frame never carries `eof`, so the first one ends the good frame.
+            # The broken frame never completes, so the first `eof` (or record) is the good frame's.
             beats = []
-            while not (beats and beats[-1]["eof"]):
+            while not (beats and (self.records or beats[-1]["eof"])):
                 more = await self.sink.recv(1, idle_limit=self.idle_limit())
                 if not more:
                     break
@@ -94,6 +106,12 @@ class KernelTB:
             await ClockCycles(self.dut.clk, 2 * self.window)
             assert self.sink.empty(), f"{name}: surplus output beats"
             assert self.errors > errors, f"{name}: no error pulse"
+            if self.records:
+                try:
+                    check_records([self.golden(good, **runtime)], beats)
+                except FrameMismatch as mismatch:
+                    raise FrameMismatch(f"good frame after {name}: {mismatch}") from None
+                continue
             # The broken frame never completes; the good one is exact from its `sof` on.
             starts = [n for n, b in enumerate(beats) if b["sof"]]
             assert starts, f"{name}: the good frame after it never started"
@@ -125,7 +143,11 @@ def malformed_sequences(make_frame, rng, max_width, rows=9, cols=13):
 
 
 async def deliberately_wrong(tb, frame, flip, **runtime):
-    """Compare against golden with the pixel at ``flip`` (row, column) inverted: must FAIL."""
+    """Compare against golden with the pixel at ``flip`` (row, column) inverted, or for a record
+    the field ``flip`` off by one: must FAIL."""
     expected = tb.golden(frame, **runtime)
-    expected[tuple(flip)] ^= 1
+    if tb.records:
+        expected[flip] += 1
+    else:
+        expected[tuple(flip)] ^= 1
     await tb.run([frame], expected=[expected], **runtime)

@@ -1,0 +1,114 @@
+"""Where each beat sits in its frame, and the malformed-frame rules of ``docs/malformed.md``.
+
+Every kernel that consumes a frame stream tracks the position of its beats and checks the frame
+geometry with one :class:`FramePosition`, so that all of them treat malformed input the same way.
+"""
+
+from amaranth.hdl import *
+from amaranth.lib import enum, wiring
+from amaranth.lib.wiring import In, Out
+
+__all__ = ["FramePosition"]
+
+
+class _Phase(enum.Enum, shape=2):
+    IDLE = 0     # between frames, in sync: a beat without `sof` is an error
+    RUN = 1      # inside a frame
+    DISCARD = 2  # after an error: drop beats until the next `sof`
+
+
+class FramePosition(wiring.Component):
+    """Position and validity of the beats of a frame stream.
+
+    The owner shows it each transferred beat (``beat`` with the beat's markers) and reads, in the
+    same cycle, where the beat is and whether it belongs to a well-formed frame. A ``sof`` always
+    starts a new frame; any other malformed beat abandons the frame until the next ``sof``.
+
+    Parameters
+    ----------
+    max_beats : int
+        Longest line accepted, in beats.
+    max_lines : int or None
+        Most lines accepted per frame, or None for no limit.
+
+    Members
+    -------
+    beat : ``In(1)``
+        A beat is transferred this cycle.
+    sof, eol, eof : ``In(1)``
+        Its markers.
+    x : ``Out(range(max_beats))``
+        Its column, in beats.
+    y : ``Out(range(max_lines))``
+        Its line (only with ``max_lines``).
+    first_line : ``Out(1)``
+        It is on the first line (the width is not known yet).
+    last_x : ``Out(range(max_beats))``
+        Column of the last beat of each line, from the first ``eol`` on.
+    ok : ``Out(1)``
+        It belongs to a well-formed frame so far: use it.
+    done : ``Out(1)``
+        It ends a well-formed frame (``ok`` and ``eof``).
+    error : ``Out(1)``
+        Registered pulse, one cycle per malformed event.
+    """
+
+    def __init__(self, *, max_beats, max_lines=None):
+        self._max_beats = max_beats
+        self._max_lines = max_lines
+        members = {
+            "beat": In(1), "sof": In(1), "eol": In(1), "eof": In(1),
+            "x": Out(range(max_beats)),
+            "first_line": Out(1),
+            "last_x": Out(range(max_beats)),
+            "ok": Out(1), "done": Out(1), "error": Out(1),
+        }
+        if max_lines is not None:
+            members["y"] = Out(range(max_lines))
+        super().__init__(members)
+
+    def elaborate(self, platform):
+        m = Module()
+        phase = Signal(_Phase)
+        x = Signal.like(self.x)
+        first_line = Signal()
+        restart = self.beat & self.sof
+        real = restart | (self.beat & (phase == _Phase.RUN))
+        stray = self.beat & ~self.sof & (phase == _Phase.IDLE)
+
+        cur_first = restart | first_line
+        m.d.comb += [
+            self.x.eq(Mux(restart, 0, x)),
+            self.first_line.eq(cur_first),
+        ]
+        bad = Mux(cur_first,
+                  (self.x == self._max_beats - 1) & ~self.eol,      # first line too long
+                  self.eol != (self.x == self.last_x))              # early or late `eol`
+        bad |= self.eof & ~self.eol
+        if self._max_lines is not None:
+            y = Signal.like(self.y)
+            m.d.comb += self.y.eq(Mux(restart, 0, y))
+            bad |= self.eol & ~self.eof & (self.y == self._max_lines - 1)   # frame too tall
+        m.d.comb += [
+            self.ok.eq(real & ~bad),
+            self.done.eq(real & ~bad & self.eof),
+        ]
+        m.d.sync += self.error.eq((real & bad) | (restart & (phase == _Phase.RUN)) | stray)
+
+        with m.If(real & bad):
+            m.d.sync += phase.eq(_Phase.DISCARD)
+        with m.Elif(stray):
+            m.d.sync += phase.eq(_Phase.DISCARD)
+        with m.Elif(self.ok):
+            m.d.sync += phase.eq(Mux(self.eof, _Phase.IDLE, _Phase.RUN))
+            with m.If(self.eol):
+                m.d.sync += [x.eq(0), first_line.eq(0)]
+                with m.If(cur_first):
+                    m.d.sync += self.last_x.eq(self.x)
+                if self._max_lines is not None:
+                    m.d.sync += y.eq(self.y + 1)
+            with m.Else():
+                m.d.sync += [x.eq(self.x + 1), first_line.eq(cur_first)]
+                if self._max_lines is not None:
+                    m.d.sync += y.eq(self.y)
+        return m

@@ -1,0 +1,62 @@
+# amaranth: UnusedElaboratable=no
+"""The centroid/bbox accumulator in Amaranth's simulator: lanes 1, 2, 4, gates, full-size sums."""
+
+import numpy as np
+import pytest
+
+from lanner import golden
+from lanner.rtl.centroid import Centroid, gate_layout, moments_layout
+from lanner.rtl.stream import pixel_layout
+from lanner.sim.amaranth_stream import run_record_kernel
+from lanner.sim.frames import FrameMismatch, check_records, pack
+
+GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+
+
+def run(frames, gates, *, lanes=1, seed=1, max_width=64, max_height=64):
+    def setup(ctx, dut, n):
+        ctx.set(dut.gate_en, gates[n] is not None)
+        layout = gate_layout(max_width, max_height)
+        ctx.set(dut.gate.as_value(), pack(layout, dict(zip("xywh", gates[n] or (0, 0, 0, 0)))))
+
+    return run_record_kernel(
+        lambda: Centroid(max_width=max_width, max_height=max_height, lanes=lanes),
+        [f.astype(int) for f in frames], lanes=lanes, in_layout=pixel_layout(1, lanes),
+        out_layout=moments_layout(max_width, max_height), seed=seed, gaps=GAPS[seed % 3],
+        setup=setup, idle_limit=max(2000, 4 * max_width))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("lanes", [1, 2, 4])
+def test_centroid_amaranth(lanes, seed):
+    rng = np.random.default_rng(seed)
+    shapes = [(1, 4), (7, 4), (5, 12), (13, 8), (3, 64)] if lanes > 1 else \
+             [(1, 1), (7, 3), (3, 7), (1, 9), (9, 1), (13, 11)]
+    frames = [rng.random(s) < rng.choice([0.0, 0.02, 0.3, 1.0]) for s in shapes]
+    gates = [None, (2, 1, 3, 4), None, (-3, -2, 50, 50), (1, 0, 2, 1), (40, 40, 3, 3)][:len(frames)]
+    records = run(frames, gates, lanes=lanes, seed=seed)
+    check_records([golden.centroid(f, g)._asdict() for f, g in zip(frames, gates)], records)
+
+
+@pytest.mark.parametrize("shape", [(1, 4096), (4096, 1)])
+def test_centroid_amaranth_full_size_sums(shape):
+    """All-ones first line and first column of a 4096 × 4096 build: the largest Σx and Σy."""
+    frame = np.ones(shape, bool)
+    records = run([frame], [None], max_width=4096, max_height=4096, seed=0)
+    check_records([golden.centroid(frame)._asdict()], records)
+
+
+def test_centroid_widths_hold_a_full_frame():
+    layout = moments_layout(4096, 4096)
+    pixels = 4096 * 4096
+    for field, largest in [("count", pixels), ("sum_x", 4095 * pixels), ("sum_y", 4095 * pixels),
+                           ("xmax", 4095), ("ymax", 4095)]:
+        assert largest < 2 ** layout[field].shape.width, field
+
+
+def test_centroid_amaranth_wrong_expectation_fails():
+    frame = np.random.default_rng(7).random((6, 9)) < 0.4
+    expected = golden.centroid(frame)._asdict()
+    expected["xmax"] += 1
+    with pytest.raises(FrameMismatch, match="frame 0, record field xmax: expected"):
+        check_records([expected], run([frame], [None]))
