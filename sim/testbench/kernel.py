@@ -76,7 +76,9 @@ class KernelTB:
             expected = [self.golden(f, **runtime) for f in frames]
         count = len(frames) if self.records else sum(f.size for f in frames)
         self.source.send([b for f in frames for b in frame_beats(f)])
-        beats = await self.sink.recv(count, idle_limit=self.idle_limit())
+        # A record kernel is silent for a whole frame before its record.
+        idle = max(self.idle_limit(), 8 * max(f.size for f in frames) if self.records else 0)
+        beats = await self.sink.recv(count, idle_limit=idle)
         self.check(expected, beats)
         await ClockCycles(self.dut.clk, 2 * self.window)
         assert self.sink.empty(), "surplus output beats"
