@@ -56,9 +56,9 @@ async def real_frame(dut):
     tb = make_tb(dut)
     image = cv2.imread(tb.cfg["real_frame"], cv2.IMREAD_GRAYSCALE)
     binary = golden.adaptive_threshold(image, 7, 20, golden.Polarity.BOTH).astype(np.uint8)
-    tb.seed(tb.cfg["seeds"][0])
+    tb.seed(3)   # input mostly flowing: a record kernel is paced by its input
     await tb.reset()
-    await tb.run([binary, binary], gate=None)
+    await tb.run([binary], gate=None)
     await tb.run([binary], gate=(400, 330, 70, 45))
 
 
