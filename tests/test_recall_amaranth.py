@@ -45,7 +45,7 @@ def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(3
     sim.add_clock(1e-8)
     sim.add_testbench(feeder(dut.marker, 0, 1), background=True)
     sim.add_testbench(feeder(dut.mask, 1, 2), background=True)
-    sim.add_testbench(status, background=True)
+    sim.add_testbench(status)
     sim.add_testbench(sink)
     sim.run()
     return beats, statuses

@@ -1,0 +1,89 @@
+# amaranth: UnusedElaboratable=no
+"""ROI capture in Amaranth's simulator, against golden: clamping, cutting, replay."""
+
+import random
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from lanner.golden.roi import capture, clamp_window
+from lanner.rtl.roi import RoiCapture, window_layout
+from lanner.rtl.stream import pixel_layout
+from lanner.sim.amaranth_stream import receive, send
+from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats, pack
+
+GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+
+
+def simulate(frames, windows, *, bits=8, max_roi=16, seed=1, max_size=64):
+    dut = RoiCapture(bits=bits, max_roi=max_roi, max_width=max_size, max_height=max_size)
+    layout = window_layout(max_size, max_size)
+    gap_in, gap_out = GAPS[seed % 3]
+    expected = [capture(f, w, max_roi) for f, w in zip(frames, windows)]
+    beats, records = [], []
+
+    async def source(ctx):
+        rng = random.Random(seed)
+        for frame, window in zip(frames, windows):
+            ctx.set(dut.window.as_value(), pack(layout, dict(zip("xywh", window))))
+            await send(ctx, dut.i, pixel_layout(bits), frame_beats(frame.astype(int)), rng, gap_in)
+
+    async def roi_sink(ctx):
+        beats.extend(await receive(ctx, dut.o, pixel_layout(bits),
+                                   sum(crop.size for crop, _ in expected),
+                                   random.Random(seed + 1), gap_out, idle_limit=5000))
+
+    async def record_sink(ctx):
+        records.extend(await receive(ctx, dut.captured, layout, len(frames),
+                                     random.Random(seed + 2), gap_out, idle_limit=5000))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source, background=True)
+    sim.add_testbench(record_sink)
+    sim.add_testbench(roi_sink)
+    sim.run()
+    return beats, records, expected
+
+
+def check(frames, windows, **kwargs):
+    beats, records, expected = simulate(frames, windows, **kwargs)
+    check_records([w._asdict() for _, w in expected], records)
+    check_beats([crop for crop, _ in expected if crop.size], beats)
+
+
+WINDOWS = [(3, 2, 5, 4), (-3, -2, 6, 5), (10, 8, 30, 30), (0, 0, 40, 40), (50, 50, 4, 4),
+           (-10, 3, 5, 5), (2, 1, 1, 1), (0, 0, 0, 3)]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_roi_amaranth_gray(seed):
+    rng = np.random.default_rng(seed)
+    frames = [rng.integers(0, 256, tuple(int(v) for v in rng.integers(1, 30, 2)), dtype=np.uint8)
+              for _ in WINDOWS]
+    check(frames, WINDOWS, seed=seed)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_roi_amaranth_binary(seed):
+    rng = np.random.default_rng(seed)
+    frames = [rng.random((17, 23)) < 0.5 for _ in WINDOWS]
+    check(frames, WINDOWS, bits=1, seed=seed)
+
+
+def test_roi_clamp_window_golden():
+    assert clamp_window((-3, -2, 6, 5), (10, 10), 16) == (0, 0, 3, 3)
+    assert clamp_window((3, 2, 40, 40), (30, 30), 16) == (3, 2, 16, 16)
+    assert clamp_window((50, 0, 4, 4), (30, 30), 16) == (0, 0, 0, 0)
+    with pytest.raises(ValueError, match="must not be negative"):
+        clamp_window((0, 0, -1, 3), (5, 5))
+
+
+def test_roi_amaranth_wrong_expectation_fails():
+    frame = np.random.default_rng(4).integers(0, 256, (9, 9), dtype=np.uint8)
+    beats, _, expected = simulate([frame], [(2, 2, 4, 4)])
+    crop = expected[0][0].astype(int)
+    crop[1, 3] += 1
+    with pytest.raises(FrameMismatch, match="frame 0, row 1, column 3: expected"):
+        check_beats([crop], beats)
