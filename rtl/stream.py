@@ -12,10 +12,11 @@ Frame geometry comes from the markers alone: the width from the first ``eol``, t
 one. See ``docs/streams.md``.
 """
 
-from amaranth.hdl import unsigned
-from amaranth.lib import data
+from amaranth.hdl import *
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
 
-__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats"]
+__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats", "Broadcast"]
 
 LANES = (1, 2, 4)
 
@@ -57,3 +58,43 @@ def map_beats(m, source, sink):
         sink.p.eol.eq(source.p.eol),
         sink.p.eof.eq(source.p.eof),
     ]
+
+
+class Broadcast(wiring.Component):
+    """One stream to several consumers, each taking every beat at its own pace.
+
+    The input beat is released when every output has taken it; an output that has taken it
+    shows ``valid`` low until the next beat (``valid`` never depends on ``ready``).
+
+    Parameters
+    ----------
+    shape : ShapeLike
+        Payload.
+    count : int
+        Number of outputs, at least 2.
+
+    Members
+    -------
+    i : ``In(stream.Signature(shape))``
+    o : ``Out(stream.Signature(shape)).array(count)``
+    """
+
+    def __init__(self, shape, count=2):
+        if not isinstance(count, int) or count < 2:
+            raise ValueError(f"Output count must be an integer of at least 2, not {count!r}")
+        self._count = count
+        super().__init__({
+            "i": In(stream.Signature(shape)),
+            "o": Out(stream.Signature(shape)).array(count),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        taken = Signal(self._count)
+        done = Cat(*(taken[n] | self.o[n].ready for n in range(self._count)))
+        m.d.comb += self.i.ready.eq(done.all())
+        for n, port in enumerate(self.o):
+            m.d.comb += [port.payload.eq(self.i.payload), port.valid.eq(self.i.valid & ~taken[n])]
+        with m.If(self.i.valid):
+            m.d.sync += taken.eq(Mux(done.all(), 0, done))
+        return m

@@ -6,7 +6,8 @@ in-process tests of a kernel.
 
 from .frames import pack, unpack
 
-__all__ = ["send", "receive", "run_stream_kernel", "run_record_kernel", "check_stream_kernel"]
+__all__ = ["send", "receive", "simulate_ports", "run_stream_kernel", "run_record_kernel",
+           "check_stream_kernel"]
 
 
 async def send(ctx, stream, layout, beats, rng, gap=0.0):
@@ -126,3 +127,43 @@ def check_stream_kernel(make_dut, frames, expected, *, vcd, lanes=1, **kwargs):
     except FrameMismatch as mismatch:
         run_stream_kernel(make_dut, beats, count=count, vcd=vcd, **kwargs)
         raise FrameMismatch(f"{mismatch} (waveform: {vcd})") from None
+
+
+def simulate_ports(dut, inputs, outputs, *, seed=0, gaps=(0.0, 0.0), setup=None,
+                   idle_limit=10_000, vcd=None):
+    """Drive several input streams and collect several output streams of ``dut`` at once.
+
+    ``inputs`` maps a port name to ``(layout, beats)``, ``outputs`` a port name to
+    ``(layout, count)``; each port has its own random gaps. Returns ``{name: beats}``.
+    """
+    import random
+
+    from amaranth.sim import Simulator
+
+    received = {name: [] for name in outputs}
+
+    def source(n, name, layout, beats):
+        async def run(ctx):
+            if setup is not None and n == 0:
+                setup(ctx, dut)
+            await send(ctx, getattr(dut, name), layout, beats, random.Random(seed * 31 + n), gaps[0])
+        return run
+
+    def sink(n, name, layout, count):
+        async def run(ctx):
+            received[name].extend(await receive(ctx, getattr(dut, name), layout, count,
+                                                random.Random(seed * 37 + n), gaps[1], idle_limit))
+        return run
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    for n, (name, (layout, beats)) in enumerate(inputs.items()):
+        sim.add_testbench(source(n, name, layout, beats), background=True)
+    for n, (name, (layout, count)) in enumerate(outputs.items()):
+        sim.add_testbench(sink(n, name, layout, count))
+    if vcd is None:
+        sim.run()
+    else:
+        with sim.write_vcd(str(vcd)):
+            sim.run()
+    return received

@@ -1,0 +1,92 @@
+"""ROI segmentation: thresholds, closing, recall and moments on a captured ROI.
+
+The twin of :mod:`lanner.golden.segment`: the gray ROI runs through the adaptive threshold (both
+polarities) and the closing into the recall's mask; the binary ROI is its marker; the silhouette
+goes out and, through a centroid accumulator, its moments.
+"""
+
+from amaranth.hdl import *
+from amaranth.lib import stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from ..golden.threshold import Polarity
+from .centroid import Centroid, moments_layout
+from .morph import Morph
+from .recall import MAX_PASSES, Recall, status_layout
+from .roi import MAX_ROI
+from .stream import Broadcast, pixel_layout
+from .threshold import AdaptiveThreshold
+from .window import check_positive, check_window_size
+
+__all__ = ["RoiSegment"]
+
+
+class RoiSegment(wiring.Component):
+    """The target's silhouette and moments in a captured ROI.
+
+    Parameters
+    ----------
+    k : int
+        Window of the ROI thresholds (build parameter).
+    max_roi : int
+        Largest ROI side.
+
+    Members
+    -------
+    gray : ``In(stream.Signature(pixel_layout(8)))``
+        The gray ROI, as a frame.
+    marker : ``In(stream.Signature(pixel_layout(1)))``
+        The binary ROI of the global threshold, same size.
+    c : ``In(signed(9))``
+        Offset of the ROI thresholds.
+    max_passes : ``In(8)``
+        Recall pass cap.
+    silhouette : ``Out(stream.Signature(pixel_layout(1)))``
+        The silhouette, as a frame.
+    status : ``Out(stream.Signature(status_layout))``
+        Recall passes and convergence, one per ROI.
+    moments : ``Out(stream.Signature(moments_layout(max_roi, max_roi)))``
+        The silhouette's moments in ROI coordinates, one per ROI.
+    error : ``Out(1)``
+        Pulse on malformed input in any stage.
+    """
+
+    def __init__(self, *, k, max_roi=MAX_ROI):
+        self._k = check_window_size(k)
+        self._max_roi = check_positive(max_roi, "Maximum ROI")
+        super().__init__({
+            "gray": In(stream.Signature(pixel_layout(8))),
+            "marker": In(stream.Signature(pixel_layout(1))),
+            "c": In(signed(9)),
+            "max_passes": In(8, init=MAX_PASSES),
+            "silhouette": Out(stream.Signature(pixel_layout(1))),
+            "status": Out(stream.Signature(status_layout)),
+            "moments": Out(stream.Signature(moments_layout(max_roi, max_roi))),
+            "error": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        roi = self._max_roi
+        m.submodules.threshold = threshold = AdaptiveThreshold(max_width=roi, k=self._k)
+        m.submodules.close = closing = Morph(operation="close", max_width=roi)
+        m.submodules.recall = recall = Recall(max_width=roi, max_height=roi)
+        m.submodules.split = split = Broadcast(pixel_layout(1))
+        m.submodules.centroid = centroid = Centroid(max_width=roi, max_height=roi)
+
+        m.d.comb += [
+            threshold.c.eq(self.c),
+            threshold.polarity.eq(Polarity.BOTH),
+            recall.max_passes.eq(self.max_passes),
+            self.error.eq(threshold.error | closing.error | recall.error | centroid.error),
+        ]
+        wiring.connect(m, wiring.flipped(self.gray), threshold.i)
+        wiring.connect(m, threshold.o, closing.i)
+        wiring.connect(m, closing.o, recall.mask)
+        wiring.connect(m, wiring.flipped(self.marker), recall.marker)
+        wiring.connect(m, recall.o, split.i)
+        wiring.connect(m, split.o[0], wiring.flipped(self.silhouette))
+        wiring.connect(m, split.o[1], centroid.i)
+        wiring.connect(m, recall.status, wiring.flipped(self.status))
+        wiring.connect(m, centroid.o, wiring.flipped(self.moments))
+        return m

@@ -1,0 +1,72 @@
+# amaranth: UnusedElaboratable=no
+"""ROI segmentation (thresholds, closing, recall, moments) in Amaranth's simulator, against golden."""
+
+import cv2
+import numpy as np
+import pytest
+
+from lanner import golden
+from lanner.golden.segment import segment
+from lanner.host.data import DEMO_LABEL, demo_frame_path
+from lanner.rtl.centroid import moments_layout
+from lanner.rtl.recall import status_layout
+from lanner.rtl.segment import RoiSegment
+from lanner.rtl.stream import pixel_layout
+from lanner.sim.amaranth_stream import simulate_ports
+from lanner.sim.frames import check_beats, check_records, frame_beats
+
+MAX_ROI = 48
+GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+
+
+def real_rois():
+    """ROIs around the aircraft of the bundled frame, with the global threshold as marker."""
+    gray = golden.gray(cv2.imread(str(demo_frame_path()), cv2.IMREAD_COLOR))
+    marker = golden.adaptive_threshold(gray, 7, 20, golden.Polarity.BOTH)
+    x, y = int(DEMO_LABEL[0]) + 10, int(DEMO_LABEL[1]) + 4
+    return [(gray[y:y + h, x:x + w], marker[y:y + h, x:x + w]) for w, h in ((46, 30), (33, 21))]
+
+
+def synthetic_roi(rng, rows, cols):
+    """A small dark aircraft-like cross on a noisy sky, with a cloud edge."""
+    gray = rng.normal(150, 3, (rows, cols))
+    gray[:, : cols // 5] += 25
+    cy, cx = rows // 2, cols // 2
+    gray[cy, max(cx - 6, 0):cx + 7] -= 60
+    gray[max(cy - 2, 0):cy + 3, cx] -= 60
+    gray = np.clip(gray, 0, 255).astype(np.uint8)
+    marker = np.zeros((rows, cols), bool)
+    marker[cy, cx] = True
+    return gray, marker
+
+
+def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0]):
+    dut = RoiSegment(k=k, max_roi=MAX_ROI)
+
+    def setup(ctx, dut):
+        ctx.set(dut.c, c)
+        ctx.set(dut.max_passes, max_passes)
+
+    pixels = sum(gray.size for gray, _ in cases)
+    got = simulate_ports(
+        dut,
+        inputs={"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)]),
+                "marker": (pixel_layout(1), [b for _, mk in cases for b in frame_beats(mk.astype(int))])},
+        outputs={"silhouette": (pixel_layout(1), pixels),
+                 "status": (status_layout, len(cases)),
+                 "moments": (moments_layout(MAX_ROI, MAX_ROI), len(cases))},
+        seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
+    results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
+    check_records([{"passes": r.passes, "converged": int(r.converged)} for r in results],
+                  got["status"])
+    check_records([r.moments._asdict() for r in results], got["moments"])
+    check_beats([r.silhouette.astype(int) for r in results], got["silhouette"])
+    return results
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_segment_amaranth(seed):
+    rng = np.random.default_rng(seed)
+    cases = real_rois() + [synthetic_roi(rng, 21, 27), synthetic_roi(rng, 9, 13)]
+    results = run(cases, k=7, c=8, seed=seed)
+    assert results[0].moments.count > 0, "the aircraft's silhouette should not be empty"
