@@ -153,3 +153,45 @@ async def deliberately_wrong(tb, frame, flip, **runtime):
     else:
         expected[tuple(flip)] ^= 1
     await tb.run([frame], expected=[expected], **runtime)
+
+
+class PortsTB:
+    """Sources and sinks on any set of stream ports, each with its own gaps, and an ``error``
+    pulse counter: the testbench of kernels with several inputs or outputs.
+
+    Parameters
+    ----------
+    sources, sinks : dict
+        Port name to payload layout.
+    """
+
+    def __init__(self, dut, *, sources, sinks):
+        self.dut = dut
+        self.cfg = config()
+        start_clock(dut)
+        self.sources = {name: StreamSource(dut, name, layout) for name, layout in sources.items()}
+        self.sinks = {name: StreamSink(dut, name, layout) for name, layout in sinks.items()}
+        self.errors = 0
+        cocotb.start_soon(self._count_errors())
+
+    async def _count_errors(self):
+        while True:
+            await FallingEdge(self.dut.clk)
+            self.errors += int(self.dut.error.value)
+
+    def seed(self, seed):
+        gap_in, gap_out = GAPS[seed % len(GAPS)]
+        for n, driver in enumerate(self.sources.values()):
+            driver.gap = gap_in
+            driver.seed(seed * 10 + n)
+        for n, driver in enumerate(self.sinks.values()):
+            driver.gap = gap_out
+            driver.seed(seed * 10 + 5 + n)
+
+    async def settle(self, cycles=10):
+        """Wait, then check that no sink holds a surplus beat and every source is drained."""
+        await ClockCycles(self.dut.clk, cycles)
+        for name, sink in self.sinks.items():
+            assert sink.empty(), f"surplus output on {name}"
+        for name, source in self.sources.items():
+            assert source.idle(), f"input {name} not consumed"
