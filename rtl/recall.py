@@ -34,7 +34,7 @@ class Recall(wiring.Component):
     """8-connected reconstruction of ``marker`` inside ``mask`` by a propagation wave.
 
     Bit-exact with :func:`lanner.golden.recall`, including the pass count and convergence.
-    A pass over a w × h frame takes w·h + 3 cycles.
+    A pass over a w × h frame takes w·h + 2 cycles.
 
     Parameters
     ----------

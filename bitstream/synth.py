@@ -1,0 +1,62 @@
+"""Resource figures of one kernel: Yosys ``synth_ecp5`` on its exported Verilog (YoWASP)."""
+
+import json
+import subprocess
+from pathlib import Path
+
+from ..sim.export import export_verilog
+from ..sim.toolchain import tool_environ
+
+__all__ = ["synthesize"]
+
+_CELLS = {"lut4": "LUT4", "ff": "TRELLIS_FF", "ebr": "DP16KD", "mult18": "MULT18X18D",
+          "carry": "CCU2C"}
+
+
+def synthesize(component, name, work_dir):
+    """Synthesise ``component`` alone for the ECP5; return its cell counts.
+
+    Returns
+    -------
+    dict
+        ``lut4``, ``ff``, ``ebr`` (DP16KD block RAMs), ``mult18`` (MULT18X18D), ``carry``
+        (CCU2C, two carry-chain bits each), as counted by Yosys before place and route.
+    """
+    work_dir = Path(work_dir)
+    source = export_verilog(component, name, work_dir / f"{name}.v")
+    stats = work_dir / f"{name}.stat.json"
+    env = tool_environ()
+    result = subprocess.run(
+        [env["YOSYS"], "-q", "-p",
+         f"read_verilog {source.name}; synth_ecp5 -top {name}; tee -q -o {stats.name} stat -json"],
+        cwd=work_dir, env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"Yosys failed on {name}: {result.stderr.strip().splitlines()[-1:]}")
+    cells = json.loads(stats.read_text())["design"]["num_cells_by_type"]
+    return {key: int(cells.get(cell, 0)) for key, cell in _CELLS.items()}
+
+
+def kernel_table(max_width=2304, max_roi=128):
+    """The kernels at the widths the docs report: label → (component factory, module name)."""
+    from ..rtl.centroid import Centroid
+    from ..rtl.morph import Morph
+    from ..rtl.recall import Recall
+    from ..rtl.roi import RoiCapture
+    from ..rtl.segment import RoiSegment
+    from ..rtl.threshold import AdaptiveThreshold
+
+    table = {f"threshold k={k}, max width {max_width}":
+             (lambda k=k: AdaptiveThreshold(max_width=max_width, k=k), "threshold")
+             for k in (7, 15, 31)}
+    table.update({
+        f"morph close, max width {max_width}":
+            (lambda: Morph(operation="close", max_width=max_width), "morph"),
+        "centroid, 4096x4096": (Centroid, "centroid"),
+        f"ROI capture gray, {max_roi}x{max_roi}":
+            (lambda: RoiCapture(bits=8, max_roi=max_roi, max_width=max_width), "roi"),
+        f"ROI capture binary, {max_roi}x{max_roi}":
+            (lambda: RoiCapture(bits=1, max_roi=max_roi, max_width=max_width), "roi"),
+        f"recall, {max_roi}x{max_roi}": (lambda: Recall(max_width=max_roi, max_height=max_roi), "recall"),
+        f"ROI segmentation k=7, {max_roi}x{max_roi}": (lambda: RoiSegment(k=7, max_roi=max_roi), "segment"),
+    })
+    return table
