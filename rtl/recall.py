@@ -21,7 +21,7 @@ from .window import check_positive
 
 __all__ = ["Recall", "status_layout", "MAX_PASSES"]
 
-status_layout = data.StructLayout({"passes": unsigned(8), "converged": unsigned(1)})
+status_layout = data.StructLayout({"passes": unsigned(8), "not_converged": unsigned(1)})
 
 
 class _Phase(enum.Enum, shape=2):
@@ -51,7 +51,7 @@ class Recall(wiring.Component):
         The reconstruction, after the wave.
     status : ``Out(stream.Signature(status_layout))``
         One record per frame, before its reconstruction: passes run, and whether the wave
-        converged (0: the cap was reached while the last pass still changed pixels).
+        ``not_converged`` (1: the cap was reached while the last pass still changed pixels).
     max_passes : ``In(8)``
         Pass cap, sampled when the wave starts; 0 counts as 1.
     error : ``Out(1)``
@@ -226,7 +226,7 @@ class Recall(wiring.Component):
                             phase.eq(_Phase.OUTPUT),
                             self.status.valid.eq(1),
                             self.status.p.passes.eq(passes + 1),
-                            self.status.p.converged.eq((passes != 0) & ~changed),
+                            self.status.p.not_converged.eq((passes == 0) | changed),
                             out_n.eq(0), out_x.eq(0), out_y.eq(0), out_valid.eq(0),
                         ]
                     with m.Else():

@@ -54,7 +54,7 @@ def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(3
 def check(cases, seed=1, max_passes=golden.recall.__defaults__[0], size=(32, 32)):
     beats, statuses = simulate(cases, seed=seed, max_passes=max_passes, size=size)
     results = [golden.recall(marker, mask, max_passes) for marker, mask in cases]
-    check_records([{"passes": r.passes, "converged": int(r.converged)} for r in results], statuses)
+    check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results], statuses)
     check_beats([r.image.astype(int) for r in results], beats)
 
 

@@ -57,7 +57,7 @@ def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0]):
                  "moments": (moments_layout(MAX_ROI, MAX_ROI), len(cases))},
         seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
     results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
-    check_records([{"passes": r.passes, "converged": int(r.converged)} for r in results],
+    check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results],
                   got["status"])
     check_records([r.moments._asdict() for r in results], got["moments"])
     check_beats([r.silhouette.astype(int) for r in results], got["silhouette"])

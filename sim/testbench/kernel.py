@@ -156,8 +156,9 @@ async def deliberately_wrong(tb, frame, flip, **runtime):
 
 
 class PortsTB:
-    """Sources and sinks on any set of stream ports, each with its own gaps, and an ``error``
-    pulse counter: the testbench of kernels with several inputs or outputs.
+    """Sources and sinks on any set of stream ports, each with its own gaps, and a counter of
+    ``error`` pulses (if the kernel has that port): the testbench of kernels with several
+    inputs or outputs.
 
     Parameters
     ----------
@@ -172,7 +173,8 @@ class PortsTB:
         self.sources = {name: StreamSource(dut, name, layout) for name, layout in sources.items()}
         self.sinks = {name: StreamSink(dut, name, layout) for name, layout in sinks.items()}
         self.errors = 0
-        cocotb.start_soon(self._count_errors())
+        if hasattr(dut, "error"):
+            cocotb.start_soon(self._count_errors())
 
     async def _count_errors(self):
         while True:

@@ -62,7 +62,7 @@ class TB:
         self.mask.send([b for _, mask in cases for b in frame_beats(mask.astype(int))])
         idle = self.patience(cases, max_passes)
         statuses = await self.status.recv(len(cases), idle_limit=idle * len(cases))
-        check_records([{"passes": r.passes, "converged": int(r.converged)} for r in results],
+        check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results],
                       statuses)
         beats = await self.out.recv(sum(mask.size for _, mask in cases), idle_limit=idle)
         check_beats(expected, beats)
@@ -99,7 +99,7 @@ async def random_frames(dut):
 @cocotb.test()
 async def adversarial(dut):
     """Cases from ``adversarial_cases`` (serpentines, spirals, chains...) and every cap up to
-    past convergence on a serpentine, so that `converged` is checked both ways."""
+    past convergence on a serpentine, so that `not_converged` is checked both ways."""
     tb = TB(dut)
     tb.seed(tb.cfg["seeds"][0])
     await tb.reset()

@@ -40,7 +40,7 @@ async def run(tb, cases, c, max_passes=32, corrupt=None):
     tb.sources["marker"].send([b for _, mk in cases for b in frame_beats(mk.astype(int))])
     idle = 20 * max(g.size for g, _ in cases) * (max_passes + 4) + 1000
     status = await tb.sinks["status"].recv(len(cases), idle_limit=idle)
-    check_records([{"passes": r.passes, "converged": int(r.converged)} for r in results], status)
+    check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results], status)
     beats = await tb.sinks["silhouette"].recv(sum(g.size for g, _ in cases), idle_limit=idle)
     check_beats(silhouettes, beats)
     moments = await tb.sinks["moments"].recv(len(cases), idle_limit=idle)

@@ -1,0 +1,63 @@
+# amaranth: UnusedElaboratable=no
+"""The Kalman block in Amaranth's simulator, bit for bit against the integer model."""
+
+import random
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from lanner.golden.kalman import F_POS, Kalman, Params
+from lanner.rtl.kalman import KalmanFilter, measurement_layout, prediction_layout
+from lanner.sim.amaranth_stream import receive, send
+from lanner.sim.frames import check_records
+from kalman_tracks import random_steps, saturating_steps, scenario_tracks
+
+
+def simulate(steps, params, seed=1, gaps=(0.3, 0.3)):
+    dut = KalmanFilter()
+    beats = [{"x": s[0], "y": s[1], "wing": s[2], "valid": 1} if s else
+             {"x": 0, "y": 0, "wing": 0, "valid": 0} for s in steps]
+    out = []
+
+    async def source(ctx):
+        for name in ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit"):
+            ctx.set(getattr(dut, name), getattr(params, name))
+        await send(ctx, dut.meas, measurement_layout, beats, random.Random(seed), gaps[0])
+
+    async def sink(ctx):
+        out.extend(await receive(ctx, dut.pred, prediction_layout, len(steps),
+                                 random.Random(seed + 1), gaps[1], idle_limit=2000))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(source, background=True)
+    sim.add_testbench(sink)
+    sim.run()
+    return out
+
+
+def expected(steps, params):
+    model = Kalman(params)
+    return [model.step(s)._asdict() for s in steps]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_kalman_amaranth_random_steps(seed):
+    rng = np.random.default_rng(seed)
+    params, steps = random_steps(rng, 300)
+    check_records(expected(steps, params), simulate(steps, params, seed))
+
+
+def test_kalman_amaranth_scenarios():
+    params = Params()
+    for name, steps in scenario_tracks().items():
+        check_records(expected(steps, params), simulate(steps, params))
+
+
+def test_kalman_amaranth_saturation():
+    """Saturation flags, not wrapping, at the extremes; the gateware flags the same steps."""
+    params, steps = saturating_steps(np.random.default_rng(4), 120)
+    want = expected(steps, params)
+    assert any(step["saturated"] for step in want), "the case should saturate"
+    check_records(want, simulate(steps, params))
