@@ -39,6 +39,7 @@ def synthesize(component, name, work_dir):
 def kernel_table(max_width=2304, max_roi=128):
     """The kernels at the widths the docs report: label → (component factory, module name)."""
     from ..rtl.centroid import Centroid
+    from ..rtl.kalman import KalmanFilter
     from ..rtl.morph import Morph
     from ..rtl.recall import Recall
     from ..rtl.roi import RoiCapture
@@ -58,5 +59,6 @@ def kernel_table(max_width=2304, max_roi=128):
             (lambda: RoiCapture(bits=1, max_roi=max_roi, max_width=max_width), "roi"),
         f"recall, {max_roi}x{max_roi}": (lambda: Recall(max_width=max_roi, max_height=max_roi), "recall"),
         f"ROI segmentation k=7, {max_roi}x{max_roi}": (lambda: RoiSegment(k=7, max_roi=max_roi), "segment"),
+        "Kalman filter block": (KalmanFilter, "kalman"),
     })
     return table
