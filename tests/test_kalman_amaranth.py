@@ -45,7 +45,7 @@ def expected(steps, params):
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_kalman_amaranth_random_steps(seed):
     rng = np.random.default_rng(seed)
-    params, steps = random_steps(rng, 300)
+    params, steps = random_steps(rng, 1000)
     check_records(expected(steps, params), simulate(steps, params, seed))
 
 

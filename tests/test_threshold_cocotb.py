@@ -38,10 +38,10 @@ def test_threshold_cocotb_malformed(threshold_build, build_root):
     runner.run(build, MODULE, "malformed", _config(k, max_width), build_root / name / "malformed")
 
 
+@pytest.mark.parametrize("threshold_build", ["k7_w640"], indirect=True)
 def test_threshold_cocotb_real_frame(threshold_build, build_root):
+    """The real frame needs the 640-wide build."""
     name, k, max_width, build = threshold_build
-    if max_width < 640:
-        pytest.skip("the real frame needs a 640-wide build")
     runner.run(build, MODULE, "real_frame", _config(k, max_width), build_root / name / "real")
 
 
