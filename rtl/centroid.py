@@ -5,7 +5,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for, ceil_log2
 
-from .frame import FramePosition
+from .frame import FramePosition, follow
 from .stream import check_lanes, pixel_layout
 from .window import check_max_width, check_positive
 
@@ -90,13 +90,8 @@ class Centroid(wiring.Component):
 
         m.d.comb += i.ready.eq(~(o.valid & ~o.ready & i.p.eof))
         accept = i.valid & i.ready
-        m.d.comb += [
-            position.beat.eq(accept),
-            position.sof.eq(i.p.sof),
-            position.eol.eq(i.p.eol),
-            position.eof.eq(i.p.eof),
-            self.error.eq(position.error),
-        ]
+        follow(m, position, i)
+        m.d.comb += self.error.eq(position.error)
         start = accept & i.p.sof
         cur_gate = Mux(start, self.gate.as_value(), gate.as_value())
         cur_gate = data.View(gate_layout(self._max_width, self._max_height), cur_gate)

@@ -8,7 +8,7 @@ from amaranth.hdl import *
 from amaranth.lib import enum, wiring
 from amaranth.lib.wiring import In, Out
 
-__all__ = ["FramePosition"]
+__all__ = ["FramePosition", "follow"]
 
 
 class _Phase(enum.Enum, shape=2):
@@ -112,3 +112,13 @@ class FramePosition(wiring.Component):
                 if self._max_lines is not None:
                     m.d.sync += y.eq(self.y)
         return m
+
+
+def follow(m, position, port):
+    """Show ``position`` every beat transferred on the stream ``port`` (a kernel's input)."""
+    m.d.comb += [
+        position.beat.eq(port.valid & port.ready),
+        position.sof.eq(port.p.sof),
+        position.eol.eq(port.p.eol),
+        position.eof.eq(port.p.eof),
+    ]

@@ -15,7 +15,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..golden.recall import MAX_PASSES
-from .frame import FramePosition
+from .frame import FramePosition, follow
 from .stream import pixel_layout
 from .window import check_positive
 
@@ -103,12 +103,9 @@ class Recall(wiring.Component):
                                               "y": range(self._max_height)}), name=f"{name}_shape")
             m.d.comb += port.ready.eq((phase == _Phase.LOAD) & ~done)
             accept = port.valid & port.ready
+            follow(m, position, port)
             n = Mux(accept & port.p.sof, 0, count)
             m.d.comb += [
-                position.beat.eq(accept),
-                position.sof.eq(port.p.sof),
-                position.eol.eq(port.p.eol),
-                position.eof.eq(port.p.eof),
                 mem_wr.addr.eq(n),
                 mem_wr.data.eq(port.p.data[0]),
                 mem_wr.en.eq(position.ok),

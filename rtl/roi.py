@@ -7,7 +7,7 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
 from ..golden.roi import MAX_ROI
-from .frame import FramePosition
+from .frame import FramePosition, follow
 from .stream import pixel_layout
 from .window import check_positive
 
@@ -86,13 +86,8 @@ class RoiCapture(wiring.Component):
         # --- capture ---------------------------------------------------------------------------
         m.d.comb += i.ready.eq((phase == _Phase.CAPTURE) & ~self.captured.valid)
         accept = i.valid & i.ready
-        m.d.comb += [
-            position.beat.eq(accept),
-            position.sof.eq(i.p.sof),
-            position.eol.eq(i.p.eol),
-            position.eof.eq(i.p.eof),
-            self.error.eq(position.error),
-        ]
+        follow(m, position, i)
+        m.d.comb += self.error.eq(position.error)
         start = accept & i.p.sof
         # The window cut to the maximum ROI, in frame coordinates: [x0, x1) × [y0, y1).
         x0, y0, x1, y1 = (Signal(signed(layout["x"].shape.width + 2), name=n)

@@ -26,7 +26,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
-from .frame import FramePosition
+from .frame import FramePosition, follow
 from .stream import check_lanes, frame_layout, map_beats
 
 __all__ = ["LineBuffer", "HorizontalWindow", "WindowGenerator"]
@@ -114,13 +114,8 @@ class LineBuffer(wiring.Component):
         can_step = ~o.valid | o.ready
         m.d.comb += i.ready.eq(~flushing & can_step)
         accept = i.valid & i.ready
-        m.d.comb += [
-            position.beat.eq(accept),
-            position.sof.eq(i.p.sof),
-            position.eol.eq(i.p.eol),
-            position.eof.eq(i.p.eof),
-            self.error.eq(position.error),
-        ]
+        follow(m, position, i)
+        m.d.comb += self.error.eq(position.error)
         real = position.ok
         virtual = flushing & can_step
         step = real | virtual

@@ -17,8 +17,53 @@ from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_b
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 
 
-class KernelTB:
-    """Source on ``i``, sink (with its monitor) on ``o``, and a counter of ``error`` pulses.
+class PortsTB:
+    """Sources and sinks on any set of stream ports, each with its own gaps, and a counter of
+    ``error`` pulses (if the kernel has that port): the testbench of kernels with several
+    inputs or outputs.
+
+    Parameters
+    ----------
+    sources, sinks : dict
+        Port name to payload layout.
+    """
+
+    def __init__(self, dut, *, sources, sinks):
+        self.dut = dut
+        self.cfg = config()
+        start_clock(dut)
+        self.sources = {name: StreamSource(dut, name, layout) for name, layout in sources.items()}
+        self.sinks = {name: StreamSink(dut, name, layout) for name, layout in sinks.items()}
+        self.errors = 0
+        if hasattr(dut, "error"):
+            cocotb.start_soon(self._count_errors())
+
+    async def _count_errors(self):
+        while True:
+            await FallingEdge(self.dut.clk)
+            self.errors += int(self.dut.error.value)
+
+    def seed(self, seed):
+        """Reseed the gap generators; each seed also has its own input and output gap rates."""
+        gap_in, gap_out = GAPS[seed % len(GAPS)]
+        for n, driver in enumerate(self.sources.values()):
+            driver.gap = gap_in
+            driver.seed(seed * 10 + n)
+        for n, driver in enumerate(self.sinks.values()):
+            driver.gap = gap_out
+            driver.seed(seed * 10 + 5 + n)
+
+    async def settle(self, cycles=10):
+        """Wait, then check that no sink holds a surplus beat and every source is drained."""
+        await ClockCycles(self.dut.clk, cycles)
+        for name, sink in self.sinks.items():
+            assert sink.empty(), f"surplus output on {name}"
+        for name, source in self.sources.items():
+            assert source.idle(), f"input {name} not consumed"
+
+
+class KernelTB(PortsTB):
+    """A :class:`PortsTB` with a source on ``i`` and a sink (with its monitor) on ``o``.
 
     Parameters
     ----------
@@ -38,28 +83,13 @@ class KernelTB:
     """
 
     def __init__(self, dut, *, golden, setup, in_bits, window, out_bits=None, out_layout=None):
-        self.dut = dut
-        self.cfg = config()
         self.golden = golden
         self.setup = setup
         self.window = window
         self.records = out_layout is not None
-        start_clock(dut)
-        self.source = StreamSource(dut, "i", pixel_layout(in_bits))
-        self.sink = StreamSink(dut, "o", out_layout if self.records else pixel_layout(out_bits))
-        self.errors = 0
-        cocotb.start_soon(self._count_errors())
-
-    async def _count_errors(self):
-        while True:
-            await FallingEdge(self.dut.clk)
-            self.errors += int(self.dut.error.value)
-
-    def seed(self, seed):
-        """Reseed the gap generators; each seed also has its own input and output gap rates."""
-        self.source.gap, self.sink.gap = GAPS[seed % len(GAPS)]
-        self.source.seed(seed)
-        self.sink.seed(seed + 1000)
+        super().__init__(dut, sources={"i": pixel_layout(in_bits)},
+                         sinks={"o": out_layout if self.records else pixel_layout(out_bits)})
+        self.source, self.sink = self.sources["i"], self.sinks["o"]
 
     async def reset(self, **runtime):
         self.setup(self.dut, **runtime)
@@ -154,46 +184,3 @@ async def deliberately_wrong(tb, frame, flip, **runtime):
         expected[tuple(flip)] ^= 1
     await tb.run([frame], expected=[expected], **runtime)
 
-
-class PortsTB:
-    """Sources and sinks on any set of stream ports, each with its own gaps, and a counter of
-    ``error`` pulses (if the kernel has that port): the testbench of kernels with several
-    inputs or outputs.
-
-    Parameters
-    ----------
-    sources, sinks : dict
-        Port name to payload layout.
-    """
-
-    def __init__(self, dut, *, sources, sinks):
-        self.dut = dut
-        self.cfg = config()
-        start_clock(dut)
-        self.sources = {name: StreamSource(dut, name, layout) for name, layout in sources.items()}
-        self.sinks = {name: StreamSink(dut, name, layout) for name, layout in sinks.items()}
-        self.errors = 0
-        if hasattr(dut, "error"):
-            cocotb.start_soon(self._count_errors())
-
-    async def _count_errors(self):
-        while True:
-            await FallingEdge(self.dut.clk)
-            self.errors += int(self.dut.error.value)
-
-    def seed(self, seed):
-        gap_in, gap_out = GAPS[seed % len(GAPS)]
-        for n, driver in enumerate(self.sources.values()):
-            driver.gap = gap_in
-            driver.seed(seed * 10 + n)
-        for n, driver in enumerate(self.sinks.values()):
-            driver.gap = gap_out
-            driver.seed(seed * 10 + 5 + n)
-
-    async def settle(self, cycles=10):
-        """Wait, then check that no sink holds a surplus beat and every source is drained."""
-        await ClockCycles(self.dut.clk, cycles)
-        for name, sink in self.sinks.items():
-            assert sink.empty(), f"surplus output on {name}"
-        for name, source in self.sources.items():
-            assert source.idle(), f"input {name} not consumed"

@@ -6,43 +6,24 @@ random backpressure. Configuration: ``max_width``, ``max_height``, ``seeds``, ``
 
 import cocotb
 import numpy as np
-from cocotb.triggers import ClockCycles, FallingEdge
+from cocotb.triggers import ClockCycles
 
 from lanner import golden
 from lanner.rtl.recall import status_layout
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.cocotb_stream import StreamSink, StreamSource, config, reset, start_clock
-from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats
+from lanner.sim.cocotb_stream import reset
+from lanner.sim.frames import check_beats, check_records, frame_beats
 
-from .kernel import GAPS, malformed_sequences
+from .kernel import PortsTB, malformed_sequences
 
 
-class TB:
+class TB(PortsTB):
     def __init__(self, dut):
-        self.dut = dut
-        self.cfg = config()
-        start_clock(dut)
         bit = pixel_layout(1)
-        self.mask = StreamSource(dut, "mask", bit)
-        self.marker = StreamSource(dut, "marker", bit)
-        self.out = StreamSink(dut, "o", bit)
-        self.status = StreamSink(dut, "status", status_layout)
-        self.errors = 0
-        cocotb.start_soon(self._count_errors())
-
-    async def _count_errors(self):
-        while True:
-            await FallingEdge(self.dut.clk)
-            self.errors += int(self.dut.error.value)
-
-    def seed(self, seed):
-        gap_in, gap_out = GAPS[seed % len(GAPS)]
-        for n, driver in enumerate((self.mask, self.marker)):
-            driver.gap = gap_in
-            driver.seed(seed * 10 + n)
-        for n, driver in enumerate((self.out, self.status)):
-            driver.gap = gap_out
-            driver.seed(seed * 10 + 5 + n)
+        super().__init__(dut, sources={"mask": bit, "marker": bit},
+                         sinks={"o": bit, "status": status_layout})
+        self.mask, self.marker = self.sources["mask"], self.sources["marker"]
+        self.out, self.status = self.sinks["o"], self.sinks["status"]
 
     async def reset(self, max_passes=golden.recall.__defaults__[0]):
         self.dut.max_passes.value = max_passes
@@ -66,9 +47,7 @@ class TB:
                       statuses)
         beats = await self.out.recv(sum(mask.size for _, mask in cases), idle_limit=idle)
         check_beats(expected, beats)
-        await ClockCycles(self.dut.clk, 10)
-        assert self.out.empty() and self.status.empty(), "surplus output"
-        assert self.mask.idle() and self.marker.idle()
+        await self.settle()
 
 
 def random_cases(rng, count, largest):

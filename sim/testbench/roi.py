@@ -7,44 +7,28 @@ replayed ROI), each under random backpressure. Configuration: ``bits``, ``max_ro
 
 import cocotb
 import numpy as np
-from cocotb.triggers import ClockCycles, FallingEdge
 
 from lanner.golden.roi import capture
 from lanner.rtl.roi import window_layout
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.cocotb_stream import StreamSink, StreamSource, config, reset, start_clock
-from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats, pack
+from lanner.sim.cocotb_stream import config, reset
+from lanner.sim.frames import check_beats, check_records, frame_beats, pack
 
-from .kernel import GAPS, malformed_sequences
+from .kernel import PortsTB, malformed_sequences
 
 WINDOWS = [(3, 2, 5, 4), (-3, -2, 6, 5), (10, 8, 300, 300), (0, 0, 400, 400), (500, 500, 4, 4),
            (-10, 3, 5, 5), (2, 1, 1, 1), (0, 0, 0, 3)]
 
 
-class TB:
+class TB(PortsTB):
     def __init__(self, dut):
-        self.dut = dut
-        self.cfg = config()
-        self.bits = self.cfg["bits"]
-        self.layout = window_layout(self.cfg["max_width"], self.cfg["max_height"])
-        start_clock(dut)
-        self.source = StreamSource(dut, "i", pixel_layout(self.bits))
-        self.out = StreamSink(dut, "o", pixel_layout(self.bits))
-        self.captured = StreamSink(dut, "captured", self.layout)
-        self.errors = 0
-        cocotb.start_soon(self._count_errors())
-
-    async def _count_errors(self):
-        while True:
-            await FallingEdge(self.dut.clk)
-            self.errors += int(self.dut.error.value)
-
-    def seed(self, seed):
-        self.source.gap, self.out.gap = GAPS[seed % len(GAPS)]
-        self.captured.gap = self.out.gap
-        self.source.seed(seed)
-        self.out.seed(seed + 1)
-        self.captured.seed(seed + 2)
+        cfg = config()
+        self.bits = cfg["bits"]
+        self.layout = window_layout(cfg["max_width"], cfg["max_height"])
+        super().__init__(dut, sources={"i": pixel_layout(self.bits)},
+                         sinks={"o": pixel_layout(self.bits), "captured": self.layout})
+        self.source = self.sources["i"]
+        self.out, self.captured = self.sinks["o"], self.sinks["captured"]
 
     def frame(self, rng, rows, cols):
         if self.bits == 1:
@@ -66,8 +50,7 @@ class TB:
         check_records([w._asdict() for _, w in expected], records)
         beats = await self.out.recv(sum(c.size for c in crops), idle_limit=idle)
         check_beats(crops, beats)
-        await ClockCycles(self.dut.clk, 10)
-        assert self.out.empty() and self.captured.empty(), "surplus output"
+        await self.settle()
 
 
 @cocotb.test()
