@@ -2,6 +2,7 @@
 
 import argparse
 import sys
+from pathlib import Path
 from importlib.metadata import version
 
 
@@ -14,6 +15,56 @@ def _demo(args):
         print(f"lanner demo: error: {error}", file=sys.stderr)
         return 1
     return 0 if summary["agree"] else 2
+
+
+def _run(args):
+    import json
+
+    from ..golden.system import System
+    from .frames import InputError, open_frames
+
+    if args.backend != "golden":
+        print(f"lanner run: error: the {args.backend} backend is not built yet; use --backend golden",
+              file=sys.stderr)
+        return 2
+    try:
+        source = open_frames(args.input, fps=args.fps)
+        system = System()
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "w") as out:
+            for n, frame in enumerate(source):
+                record = system.step(frame).as_json()
+                if args.hfov is not None:
+                    record["bearing_deg"] = _bearing(record, frame.shape[1], args.hfov)
+                out.write(json.dumps(record) + "\n")
+                _progress(n + 1, source.count)
+    except InputError as error:
+        _progress_end()
+        print(f"lanner run: error: {error}", file=sys.stderr)
+        return 1
+    _progress_end()
+    print(f"lanner run: {system.frame} frames, results in {args.out}", file=sys.stderr)
+    return 0
+
+
+def _bearing(record, width, hfov):
+    """Horizontal angle of the detection from the optical axis, degrees (pinhole camera)."""
+    import math
+    if record["x"] is None:
+        return None
+    focal = (width / 2) / math.tan(math.radians(hfov) / 2)
+    return math.degrees(math.atan((record["x"] - (width - 1) / 2) / focal))
+
+
+def _progress(done, total):
+    if sys.stderr.isatty():
+        text = f"{done}/{total}" if total else f"{done}"
+        print(f"\rframe {text}", end="", file=sys.stderr, flush=True)
+
+
+def _progress_end():
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
 
 
 def _resources(args):
@@ -44,6 +95,16 @@ def main(argv=None):
     demo.add_argument("--out", default="lanner-out/demo",
                       help="output folder (default: %(default)s)")
     demo.set_defaults(handler=_demo)
+    run = commands.add_parser(
+        "run", help="detect and track in a video, an image or a folder of frames")
+    run.add_argument("input", help="video file, image, or folder of frames (sorted by name)")
+    run.add_argument("--backend", choices=["golden", "sim", "usb"], default="golden",
+                     help="where the pipeline runs (default: %(default)s)")
+    run.add_argument("--out", type=Path, default=Path("results.jsonl"),
+                     help="results, one JSON object per frame (default: %(default)s)")
+    run.add_argument("--hfov", type=float, help="horizontal field of view, degrees (adds bearing)")
+    run.add_argument("--fps", type=float, help="frame rate of a frame folder")
+    run.set_defaults(handler=_run)
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
     resources.add_argument("--max-width", type=int, default=2304, help="frame width (default: %(default)s)")
