@@ -67,6 +67,21 @@ def _progress_end():
         print(file=sys.stderr)
 
 
+def _scene(args):
+    from .scene import Camera, write_scene
+
+    try:
+        camera = Camera(args.width, args.height, args.hfov, args.mount)
+        out = write_scene(args.out, args.encounter, camera, args.frames, args.fps, args.clouds,
+                          args.seed)
+    except ValueError as error:
+        print(f"lanner scene: error: {error}", file=sys.stderr)
+        return 2
+    print(f"lanner scene: {args.frames} frames in {out / 'frames'}, truth in {out / 'truth.jsonl'}",
+          file=sys.stderr)
+    return 0
+
+
 def _resources(args):
     import json
     import tempfile
@@ -105,6 +120,19 @@ def main(argv=None):
     run.add_argument("--hfov", type=float, help="horizontal field of view, degrees (adds bearing)")
     run.add_argument("--fps", type=float, help="frame rate of a frame folder")
     run.set_defaults(handler=_run)
+    from .scene import CLOUDS, ENCOUNTERS
+    scene = commands.add_parser("scene", help="render an encounter with ground truth")
+    scene.add_argument("--encounter", choices=sorted(ENCOUNTERS), default="head-on")
+    scene.add_argument("--clouds", choices=CLOUDS, default="clear")
+    scene.add_argument("--frames", type=int, default=60)
+    scene.add_argument("--fps", type=float, default=10.0)
+    scene.add_argument("--width", type=int, default=1024)
+    scene.add_argument("--height", type=int, default=512)
+    scene.add_argument("--hfov", type=float, default=60.0, help="degrees (default: %(default)s)")
+    scene.add_argument("--mount", choices=["ned", "body"], default="ned")
+    scene.add_argument("--seed", type=int, default=0)
+    scene.add_argument("--out", type=Path, default=Path("lanner-out/scene"))
+    scene.set_defaults(handler=_scene)
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
     resources.add_argument("--max-width", type=int, default=2304, help="frame width (default: %(default)s)")

@@ -1,0 +1,79 @@
+"""The encounter renderer: geometry, supersampled small targets, the paper's FoV calibration."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lanner.host.cli import main
+from lanner.host.scene import ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
+
+
+def still(distance, camera=Camera(), **kwargs):
+    encounter = Encounter("still", own_velocity=(0, 0, 0), intruder_position=(distance, 0, -300),
+                          intruder_velocity=(-1e-9, 0, 0))
+    return next(render_sequence(encounter, camera, frames=1, **kwargs))
+
+
+@pytest.mark.parametrize("distance", [200, 300, 500, 1000])
+def test_paper_fov_calibration(distance):
+    """Eq. 3 of the paper, FoV = 2·atan(5.5/d) / w_a · w, on noise-free renders: it recovers the
+    camera's angular scale at the image centre, 2·tan(hfov/2) for a pinhole."""
+    camera = Camera()
+    _, truth = still(distance, camera, noise=0, blur=0)
+    fov = 2 * math.atan(5.5 / distance) / truth["rendered_wing_px"] * camera.width
+    assert fov == pytest.approx(2 * math.tan(math.radians(camera.hfov) / 2), rel=0.01)
+
+
+def test_paper_resolution_at_one_kilometre():
+    """1024 px across 60°: about 1 m per pixel at 1 km, as in the paper."""
+    camera = Camera()
+    assert 1000 / camera.focal == pytest.approx(1.13, abs=0.01)
+
+
+def test_small_targets_keep_their_coverage():
+    """Supersampling: a target of 1-3 px still covers its projected area, not 0 or a whole pixel."""
+    for distance in (3000, 6000, 10000):
+        _, truth = still(distance, noise=0, blur=0)
+        assert truth["visible"]
+        assert 0.05 < truth["coverage_px"] < 3
+        assert truth["wing_px"] == pytest.approx(Camera().focal * WINGSPAN / distance)
+
+
+def test_truth_geometry_of_a_head_on_encounter():
+    frames = list(render_sequence(ENCOUNTERS["head-on"], frames=5, fps=1.0))
+    for n, (image, truth) in enumerate(frames):
+        assert image.shape == (512, 1024, 3) and image.dtype == np.uint8
+        assert truth["range_m"] == pytest.approx(math.hypot(3000 - 100 * n, 30))
+        assert truth["direction_cam"][1] == pytest.approx(0)
+        assert truth["direction_cam"][2] == pytest.approx(-30 / truth["range_m"], rel=1e-3)
+        assert truth["subtended_rad"] == pytest.approx(2 * math.atan(5.5 / truth["range_m"]))
+        assert truth["x"] == pytest.approx(511.5, abs=0.5)
+
+
+def test_target_is_darker_and_brighter_than_the_sky():
+    image, truth = still(150, noise=0, blur=0)
+    gray = image[..., 1].astype(int)
+    y, x = int(truth["y"]), int(truth["x"])
+    patch = gray[y - 10:y + 10, x - 40:x + 40]
+    sky = gray[y - 60, x]
+    assert patch.min() < sky - 40 and patch.max() > sky + 20
+
+
+def test_cloud_levels_raise_the_contrast():
+    spreads = []
+    for clouds in ("clear", "low", "medium", "high"):
+        image, _ = still(2000, clouds=clouds, noise=0, seed=3)
+        spreads.append(image[:200, :, 1].astype(float).std())
+    assert spreads == sorted(spreads) and spreads[-1] > 2 * spreads[1], spreads
+
+
+def test_scene_command_writes_frames_and_truth(tmp_path):
+    out = tmp_path / "scene"
+    assert main(["scene", "--encounter", "crossing", "--frames", "3", "--width", "320",
+                 "--height", "160", "--out", str(out)]) == 0
+    assert len(list((out / "frames").glob("*.png"))) == 3
+    truth = [json.loads(line) for line in (out / "truth.jsonl").read_text().splitlines()]
+    assert [t["frame"] for t in truth] == [0, 1, 2]
+    assert json.loads((out / "scene.json").read_text())["encounter"]["name"] == "crossing"
