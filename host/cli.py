@@ -82,6 +82,34 @@ def _scene(args):
     return 0
 
 
+def _eval(args):
+    from .evaluate import evaluate_aot, evaluate_halmstad, evaluate_rendered, write_report
+
+    rendered, frames = evaluate_rendered(args.suite, args.seed)
+    report = {"rendered": rendered}
+    real = args.real or _shared_data()
+    if real is not None and (real / "halmstad" / "dev" / "clips").is_dir():
+        limit = None if args.suite == "full" else 2
+        per_clip = None if args.suite == "full" else 60
+        report["halmstad_dev"], _ = evaluate_halmstad(real / "halmstad" / "dev" / "clips", limit,
+                                                      per_clip)
+    if real is not None and (real / "aot").is_dir():
+        report["aot_false_alarms"] = evaluate_aot(real / "aot")
+    write_report(args.out, report, frames)
+    overall = rendered["overall"]
+    print(f"lanner eval: rendered {overall['frames']} frames, detection rate "
+          f"{overall['detection_rate']:.2f}, false alarms per frame "
+          f"{overall['false_alarms_per_frame']:.2f}; report in {args.out / 'report.json'}",
+          file=sys.stderr)
+    return 0
+
+
+def _shared_data():
+    """The project's shared real data, when this is a checkout beside it."""
+    candidate = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+    return candidate if candidate.is_dir() else None
+
+
 def _resources(args):
     import json
     import tempfile
@@ -133,6 +161,14 @@ def main(argv=None):
     scene.add_argument("--seed", type=int, default=0)
     scene.add_argument("--out", type=Path, default=Path("lanner-out/scene"))
     scene.set_defaults(handler=_scene)
+    evaluate = commands.add_parser("eval", help="measure the detector on renders and real clips")
+    evaluate.add_argument("--suite", choices=["small", "full"], default="small")
+    evaluate.add_argument("--real", type=Path,
+                          help="real data folder with halmstad/ and aot/ (default: ../shared beside "
+                               "the checkout, when present)")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--out", type=Path, default=Path("lanner-out/eval"))
+    evaluate.set_defaults(handler=_eval)
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
     resources.add_argument("--max-width", type=int, default=2304, help="frame width (default: %(default)s)")

@@ -1,0 +1,207 @@
+"""``lanner eval``: the detector measured on rendered encounters and on real clips.
+
+Scoring rules (``docs/eval.md``):
+
+* Rendered frames: a detection is a *hit* when its centroid lies within ``max(1.5, wing/2 + 1)``
+  px of the rendered target's centroid; any other detection is a *false alarm*.
+* Halmstad clips: a hit when the centroid lies inside a labelled box of that frame (the boxes are
+  loose, never IoU); any other detection is a false alarm.
+* AOT frames (downscaled): every detection outside the approximate boxes is a false alarm; the
+  boxes are not ground truth, so no detection rate is reported.
+"""
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..golden.system import System
+from .scene import ENCOUNTERS, Camera, render_sequence
+
+__all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
+           "write_report"]
+
+WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
+SUITES = {
+    # encounters × cloud levels, camera, frames per encounter
+    "small": (["head-on", "crossing"], ["clear", "medium"], Camera(512, 256, 60.0), 24),
+    "full": (sorted(ENCOUNTERS), ["clear", "low", "medium", "high"], Camera(1024, 512, 60.0), 90),
+}
+
+
+def _bin_name(low, high):
+    return f"<{high:g}" if low == 0 else (f">{low:g}" if math.isinf(high) else f"{low:g}-{high:g}")
+
+
+def _summary(frames, focal=None):
+    """Detection rate per wingspan bin, false alarms per frame, centroid and wingspan errors."""
+    visible = [f for f in frames if f["wing_px"] is not None]
+    bins = {}
+    for low, high in WING_BINS:
+        chosen = [f for f in visible if low <= f["wing_px"] < high]
+        if chosen:
+            bins[_bin_name(low, high)] = {
+                "frames": len(chosen), "detection_rate": sum(f["hit"] for f in chosen) / len(chosen)}
+    hits = [f for f in frames if f["hit"]]
+    errors = [f["error_px"] for f in hits]
+    report = {
+        "frames": len(frames),
+        "visible_frames": len(visible),
+        "detection_rate": sum(f["hit"] for f in visible) / len(visible) if visible else None,
+        "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / len(frames) if frames else None,
+        "detection_rate_per_wing_px": bins,
+        "centroid_rms_px": float(np.sqrt(np.mean(np.square(errors)))) if errors else None,
+    }
+    if focal is not None and hits:
+        metres = [f["error_px"] * f["range_m"] / focal for f in hits]
+        report["centroid_rms_m"] = float(np.sqrt(np.mean(np.square(metres))))
+        report["wing_error_px_mean"] = float(np.mean([f["wing_error_px"] for f in hits]))
+        report["detection_range_m"] = _detection_range(visible)
+    return report
+
+
+def _detection_range(frames, bin_m=250.0):
+    """The farthest range bin (upper edge, m) whose frames are detected at least 90 %."""
+    farthest = None
+    for low in np.arange(0, max(f["range_m"] for f in frames) + bin_m, bin_m):
+        chosen = [f for f in frames if low <= f["range_m"] < low + bin_m]
+        if chosen and sum(f["hit"] for f in chosen) / len(chosen) >= 0.9:
+            farthest = float(low + bin_m)
+    return farthest
+
+
+def evaluate_rendered(suite="small", seed=0):
+    """Render the suite's encounters, run the golden system, score every frame."""
+    encounters, clouds, camera, count = SUITES[suite]
+    per_frame, cases = [], {}
+    for name in encounters:
+        for level in clouds:
+            system = System()
+            frames = []
+            # A sweep from the encounter's start to about 300 m, whatever the closing speed.
+            for n, (image, truth) in enumerate(render_sequence(
+                    ENCOUNTERS[name], camera, frames=count, fps=count / 27.0, clouds=level,
+                    seed=seed)):
+                record = system.step(image).as_json()
+                frames.append(_score_rendered(record, truth, name, level))
+            cases[f"{name}/{level}"] = _summary(frames, camera.focal)
+            per_frame += frames
+    return {"suite": suite, "camera": {"width": camera.width, "height": camera.height,
+                                       "hfov": camera.hfov},
+            "overall": _summary(per_frame, camera.focal), "cases": cases}, per_frame
+
+
+def _score_rendered(record, truth, encounter, clouds):
+    frame = {"encounter": encounter, "clouds": clouds, "frame": truth["frame"],
+             "range_m": truth["range_m"], "wing_px": truth["wing_px"] if truth["visible"] else None,
+             "hit": False, "false_alarm": False, "x": record["x"], "y": record["y"],
+             "truth_x": truth["x"], "truth_y": truth["y"]}
+    if record["detected"]:
+        if truth["visible"]:
+            error = math.hypot(record["x"] - truth["x"], record["y"] - truth["y"])
+            if error <= max(1.5, truth["wing_px"] / 2 + 1):
+                frame.update(hit=True, error_px=error,
+                             wing_error_px=record["wing_px"] - truth["wing_px"])
+        frame["false_alarm"] = not frame["hit"]
+    return frame
+
+
+def _labels(path):
+    boxes = {}
+    with open(path) as file:
+        for row in csv.DictReader(file):
+            boxes.setdefault(int(row["frame"]), []).append(
+                tuple(float(row[k]) for k in ("x", "y", "width", "height")))
+    return boxes
+
+
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None):
+    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes."""
+    clips = sorted(Path(clips_dir).glob("V_AIRPLANE_*.mp4"))[:limit]
+    per_frame, cases = [], {}
+    for clip in clips:
+        boxes = _labels(clip.with_name(clip.stem + "_LABELS.csv"))
+        capture = cv2.VideoCapture(str(clip))
+        system, frames, n = System(), [], 0
+        while frames_per_clip is None or n < frames_per_clip:
+            ok, image = capture.read()
+            if not ok:
+                break
+            record = system.step(image).as_json()
+            inside = record["detected"] and any(
+                x - 1 <= record["x"] <= x + w + 1 and y - 1 <= record["y"] <= y + h + 1
+                for x, y, w, h in boxes.get(n, []))
+            frames.append({"clip": clip.stem, "frame": n, "labelled": n in boxes,
+                           "wing_px": 1.0 if n in boxes else None, "range_m": None,
+                           "hit": bool(inside), "false_alarm": record["detected"] and not inside})
+            n += 1
+        capture.release()
+        cases[clip.stem] = _clip_summary(frames)
+        per_frame += frames
+    return {"clips": len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
+
+
+def _clip_summary(frames):
+    labelled = [f for f in frames if f["labelled"]]
+    return {"frames": len(frames), "labelled_frames": len(labelled),
+            "detection_rate": sum(f["hit"] for f in labelled) / len(labelled) if labelled else None,
+            "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / max(len(frames), 1)}
+
+
+def evaluate_aot(aot_dir, downscale=6):
+    """False alarms on the AOT frames, downscaled (each frame as a sequence of one)."""
+    aot_dir = Path(aot_dir)
+    approx = json.loads((aot_dir / "approx_locations_NOT_GROUND_TRUTH.json").read_text())
+    results = []
+    for entry in approx["frames"]:
+        image = cv2.imread(str(aot_dir / entry["file"]), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            continue
+        small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
+                           interpolation=cv2.INTER_AREA)
+        system = System()
+        # Two frames: acquisition places the ROI from the first, the second is segmented.
+        system.step(small)
+        record = system.step(small).as_json()
+        box = entry.get("approx_box")
+        inside = False
+        if record["detected"] and box:
+            x, y, w, h = (v / downscale for v in box)
+            inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
+        results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
+    return {"frames": len(results), "downscale": downscale,
+            "false_alarms_per_frame": sum(r["false_alarm"] for r in results) / max(len(results), 1)}
+
+
+def write_report(out_dir, report, rendered_frames):
+    """``report.json`` and PNG plots of detection rate and centroid error against range."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    if not rendered_frames:
+        return
+    figure, (rate_axes, error_axes) = plt.subplots(1, 2, figsize=(11, 4))
+    for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
+        frames = sorted((f for f in rendered_frames if (f["encounter"], f["clouds"]) == case),
+                        key=lambda f: f["range_m"])
+        ranges = np.array([f["range_m"] for f in frames])
+        hits = np.array([f["hit"] for f in frames], float)
+        window = min(5, len(hits))
+        rate_axes.plot(ranges, np.convolve(hits, np.ones(window) / window, mode="same"),
+                       label="/".join(case))
+        hit_frames = [f for f in frames if f["hit"]]
+        error_axes.plot([f["range_m"] for f in hit_frames], [f["error_px"] for f in hit_frames],
+                        ".", label="/".join(case))
+    rate_axes.set(xlabel="range (m)", ylabel="detection rate (running, 5 frames)", ylim=(-0.05, 1.05))
+    error_axes.set(xlabel="range (m)", ylabel="centroid error of hits (px)")
+    rate_axes.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(out_dir / "detection_vs_range.png", dpi=100)
+    plt.close(figure)
