@@ -86,12 +86,36 @@ def evaluate_rendered(suite="small", seed=0):
                     ENCOUNTERS[name], camera, frames=count, fps=count / 27.0, clouds=level,
                     seed=seed)):
                 record = system.step(image).as_json()
-                frames.append(_score_rendered(record, truth, name, level))
+                frame = _score_rendered(record, truth, name, level)
+                if truth["visible"]:
+                    frame["crop"] = _crop(image, truth["x"], truth["y"])
+                frames.append(frame)
             cases[f"{name}/{level}"] = _summary(frames, camera.focal)
             per_frame += frames
     return {"suite": suite, "camera": {"width": camera.width, "height": camera.height,
                                        "hfov": camera.hfov},
             "overall": _summary(per_frame, camera.focal), "cases": cases}, per_frame
+
+
+def _crop(image, x, y, half=16):
+    """A small gray crop around (x, y), edge-padded, for the report's montages."""
+    gray = image[..., 1] if image.ndim == 3 else image
+    padded = np.pad(gray, half, mode="edge")
+    x, y = int(round(x)) + half, int(round(y)) + half
+    return padded[y - half:y + half, x - half:x + half]
+
+
+def _montage(crops, path, columns=8, scale=3):
+    if not crops:
+        return
+    rows = -(-len(crops) // columns)
+    size = crops[0].shape[0]
+    sheet = np.full((rows * (size + 2), columns * (size + 2)), 255, np.uint8)
+    for n, crop in enumerate(crops):
+        r, c = divmod(n, columns)
+        sheet[r * (size + 2):r * (size + 2) + size, c * (size + 2):c * (size + 2) + size] = crop
+    cv2.imwrite(str(path), cv2.resize(sheet, None, fx=scale, fy=scale,
+                                      interpolation=cv2.INTER_NEAREST))
 
 
 def _score_rendered(record, truth, encounter, clouds):
@@ -177,7 +201,8 @@ def evaluate_aot(aot_dir, downscale=6):
 
 
 def write_report(out_dir, report, rendered_frames):
-    """``report.json`` and PNG plots of detection rate and centroid error against range."""
+    """``report.json``, PNG plots of detection rate and centroid error against range, and
+    montages of crops of hits and misses."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -187,6 +212,10 @@ def write_report(out_dir, report, rendered_frames):
     (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     if not rendered_frames:
         return
+    visible = [f for f in rendered_frames if "crop" in f]
+    # Crops around the rendered target: hits, and visible targets that were missed.
+    _montage([f["crop"] for f in visible if f["hit"]][:32], out_dir / "hits.png")
+    _montage([f["crop"] for f in visible if not f["hit"]][:32], out_dir / "misses.png")
     figure, (rate_axes, error_axes) = plt.subplots(1, 2, figsize=(11, 4))
     for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
         frames = sorted((f for f in rendered_frames if (f["encounter"], f["clouds"]) == case),

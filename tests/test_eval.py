@@ -15,6 +15,7 @@ def test_small_eval_writes_report_and_plots(tmp_path):
     assert set(report["rendered"]["cases"]) == {"head-on/clear", "head-on/medium",
                                                 "crossing/clear", "crossing/medium"}
     assert (tmp_path / "detection_vs_range.png").stat().st_size > 0
+    assert (tmp_path / "misses.png").stat().st_size > 0 or (tmp_path / "hits.png").stat().st_size > 0
 
 
 def test_scoring_rules():
