@@ -80,8 +80,9 @@ class Encounter:
 
 ENCOUNTERS = {
     "head-on": Encounter("head-on", intruder_position=(3000.0, 0.0, -330.0)),
-    "crossing": Encounter("crossing", intruder_position=(1500.0, -1500.0, -300.0),
-                          intruder_velocity=(0.0, 50.0, 0.0)),
+    # Constant bearing (a collision course) 21.8° left, inside a 60° view.
+    "crossing": Encounter("crossing", intruder_position=(2000.0, -800.0, -320.0),
+                          intruder_velocity=(0.0, 20.0, 0.0)),
     "overtaking": Encounter("overtaking", intruder_position=(600.0, 30.0, -310.0),
                             intruder_velocity=(30.0, 0.0, 0.0)),
     "head-on-manoeuvre": Encounter("head-on-manoeuvre", own_lateral_acceleration=3.0,
