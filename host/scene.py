@@ -10,7 +10,7 @@ levels, sensor blur and noise. Every frame comes with its truth.
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2

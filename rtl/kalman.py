@@ -40,20 +40,20 @@ class _State(enum.Enum, shape=3):
     OUTPUT = 4
 
 
-def _clamp(m, value, low, high, flag_on_low=True):
+def _clamp(value, low, high, flag_on_low=True):
     """``value`` clamped to [low, high], and whether it was clamped (as an overflow)."""
     clamped = Mux(value > high, high, Mux(value < low, low, value))
     flag = (value > high) | ((value < low) if flag_on_low else 0)
     return clamped, flag
 
 
-def _word(m, value):
-    return _clamp(m, value, -(1 << (WORD - 1)), (1 << (WORD - 1)) - 1)
+def _word(value):
+    return _clamp(value, -(1 << (WORD - 1)), (1 << (WORD - 1)) - 1)
 
 
-def _variance(m, value):
+def _variance(value):
     # A variance an LSB below 0 from rounding is floored silently; only overflow flags.
-    return _clamp(m, value, 0, P_MAX, flag_on_low=False)
+    return _clamp(value, 0, P_MAX, flag_on_low=False)
 
 
 def _round_shift(value, shift):
@@ -169,7 +169,7 @@ class KalmanFilter(wiring.Component):
             with m.Case(_State.DIVIDE):
                 with m.If(bit == WORD):
                     # Start: S = P00 + r, and the innovation e = z - p.
-                    e, e_flag = _word(m, z[axis] - cur["p"])
+                    e, e_flag = _word(z[axis] - cur["p"])
                     flag(e_flag)
                     m.d.sync += [divisor.eq(cur["p00"] + r), remainder.eq(0), quotient.eq(0),
                                  bit.eq(WORD - 1), work["e"].eq(e)]
@@ -196,16 +196,16 @@ class KalmanFilter(wiring.Component):
                             with m.Else():
                                 term = _round_shift(product, shift)
                                 if dest in ("k0", "k1"):
-                                    value, over = _word(m, term)
+                                    value, over = _word(term)
                                     m.d.sync += work[dest].eq(value)
                                 elif dest in ("p", "v"):
-                                    value, over = _word(m, cur[dest] + term)
+                                    value, over = _word(cur[dest] + term)
                                     m.d.sync += new[dest].eq(value)
                                 elif dest == "p01":
-                                    value, over = _word(m, cur["p01"] - term)
+                                    value, over = _word(cur["p01"] - term)
                                     m.d.sync += new[dest].eq(value)
                                 else:
-                                    value, over = _variance(m, cur[dest] - term)
+                                    value, over = _variance(cur[dest] - term)
                                     m.d.sync += new[dest].eq(value)
                                 flag(over)
                                 m.d.sync += phase.eq(0)
@@ -225,11 +225,11 @@ class KalmanFilter(wiring.Component):
                                     m.d.sync += step.eq(n + 1)
 
             with m.Case(_State.PREDICT):
-                p, p_flag = _word(m, cur["p"] + cur["v"])
-                p00, p00_flag = _variance(m, cur["p00"] + 2 * cur["p01"] + cur["p11"]
+                p, p_flag = _word(cur["p"] + cur["v"])
+                p00, p00_flag = _variance(cur["p00"] + 2 * cur["p01"] + cur["p11"]
                                           + _round_shift(q, 2))
-                p01, p01_flag = _word(m, cur["p01"] + cur["p11"] + _round_shift(q, 1))
-                p11, p11_flag = _variance(m, cur["p11"] + q)
+                p01, p01_flag = _word(cur["p01"] + cur["p11"] + _round_shift(q, 1))
+                p11, p11_flag = _variance(cur["p11"] + q)
                 flag(p_flag | p00_flag | p01_flag | p11_flag)
                 for k, reg in enumerate(regs):
                     with m.If(axis == k):

@@ -188,7 +188,6 @@ class Recall(wiring.Component):
             m.d.sync += self.status.valid.eq(0)
 
         m.d.sync += self.error.eq(Cat(*errors).any() | mismatch)
-        m.d.comb += mismatch.eq(0)
         with m.Switch(phase):
             with m.Case(_Phase.LOAD):
                 with m.If(loaded["mask"] & loaded["marker"]):

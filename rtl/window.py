@@ -24,7 +24,6 @@ from amaranth.hdl import *
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
-from amaranth.utils import ceil_log2
 
 from .frame import FramePosition, follow
 from .stream import check_lanes, frame_layout, map_beats

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from lanner.golden.kalman import F_COV, F_POS, Params, to_fixed
+from lanner.golden.kalman import F_POS, Params, to_fixed
 
 
 def random_params(rng):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from lanner.golden.kalman import F_POS, Kalman, Params
+from lanner.golden.kalman import Kalman, Params
 from lanner.rtl.kalman import KalmanFilter, measurement_layout, prediction_layout
 from lanner.sim.amaranth_stream import receive, send
 from lanner.sim.frames import check_records

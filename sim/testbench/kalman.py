@@ -9,7 +9,7 @@ import numpy as np
 
 from lanner.golden.kalman import Kalman, Params
 from lanner.rtl.kalman import measurement_layout, prediction_layout
-from lanner.sim.cocotb_stream import config, reset
+from lanner.sim.cocotb_stream import reset
 from lanner.sim.frames import check_records
 
 from .kernel import PortsTB

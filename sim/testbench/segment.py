@@ -8,7 +8,6 @@ each under its own random backpressure. Configuration: ``k``, ``max_roi``, ``see
 import cocotb
 import cv2
 import numpy as np
-from cocotb.triggers import ClockCycles
 
 from lanner import golden
 from lanner.golden.segment import segment
