@@ -21,14 +21,16 @@ class AdaptiveThreshold(wiring.Component):
     One pixel per clock per lane, border replicated; the comparison is division-free:
     ``2k²·(p + c) <= 2S + k²`` for dark pixels, where ``S`` is the box sum, and the same on
     ``255 - p`` and ``255k² - S`` for bright ones. Bit-exact with
-    :func:`lanner.golden.adaptive_threshold`.
+    :func:`lanner.golden.adaptive_threshold` for any runtime ``window`` up to the build's ``k``:
+    the line buffers hold k lines and the sums take the central ``window`` rows and columns, which
+    replicates the border exactly as a ``window``-sized kernel would.
 
     Parameters
     ----------
     max_width : int
         Widest frame accepted, in pixels (a multiple of ``lanes``).
     k : int
-        Window size, odd, at least 3.
+        Largest window, odd, at least 3 (sets the line buffers).
     lanes : int
         Pixels per beat: 1, 2 or 4.
 
@@ -42,6 +44,9 @@ class AdaptiveThreshold(wiring.Component):
         Offset, from -255 to 255. Hold it (and ``polarity``) while a frame is in flight.
     polarity : ``In(2)``
         :class:`Polarity`: 1 dark, 2 bright, 3 both; 0 marks nothing.
+    window : ``In(range(k + 1), init=k)``
+        Window size used, odd, from 3 to ``k``; any other value counts as ``k``. Hold it while a
+        frame is in flight; a change takes effect one cycle later.
     error : ``Out(1)``
         Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
     """
@@ -55,6 +60,7 @@ class AdaptiveThreshold(wiring.Component):
             "o": Out(stream.Signature(pixel_layout(1, lanes))),
             "c": In(signed(9)),
             "polarity": In(2),
+            "window": In(range(self._k + 1), init=self._k),
             "error": Out(1),
         })
 
@@ -62,25 +68,39 @@ class AdaptiveThreshold(wiring.Component):
     def _column_layout(k):
         return data.StructLayout({"sum": unsigned(ceil_log2(255 * k + 1)), "centre": unsigned(8)})
 
-    def _column(self, pixels):
-        total = Value.cast(pixels[0])
-        for pixel in pixels[1:]:
-            total = total + pixel
+    def _central_sum(self, values, half):
+        """Sum of the values within ``half`` of the middle one (``half`` a runtime signal)."""
+        r = self._k // 2
+        total = 0
+        for e, value in enumerate(values):
+            total = total + (value if e == r else Mux(abs(e - r) <= half, value, 0))
+        return total
+
+    def _column(self, pixels, half):
+        total = self._central_sum(pixels, half)
         return Cat(total.as_unsigned()[:ceil_log2(255 * self._k + 1)], pixels[self._k // 2])
 
     def elaborate(self, platform):
         m = Module()
-        k, k2 = self._k, self._k * self._k
+        k = self._k
+        # The runtime window: half-width and k² (registered, so no multiplier chains).
+        usable = (self.window >= 3) & self.window[0]
+        if (1 << len(self.window)) - 1 > k:   # else the port cannot exceed k (and lint says so)
+            usable &= self.window <= k
+        half = Signal(range(k // 2 + 1))
+        m.d.comb += half.eq(Mux(usable, self.window >> 1, k // 2))
+        k2 = Signal(range(k * k + 1))
+        m.d.sync += k2.eq((2 * half + 1) * (2 * half + 1))
         m.submodules.window = window = WindowGenerator(
             unsigned(8), k=k, max_width=self._max_width, lanes=self._lanes,
-            column=self._column, column_shape=self._column_layout(k))
+            column=lambda pixels: self._column(pixels, half), column_shape=self._column_layout(k))
         wiring.connect(m, wiring.flipped(self.i), window.i)
         map_beats(m, window.o, wiring.flipped(self.o))
         m.d.comb += self.error.eq(window.error)
         for lane in range(self._lanes):
             columns = window.o.p.data[lane]
-            box = Signal(range(255 * k2 + 1), name=f"box_sum_{lane}")
-            m.d.comb += box.eq(sum(columns[e].sum for e in range(k)))
+            box = Signal(range(255 * k * k + 1), name=f"box_sum_{lane}")
+            m.d.comb += box.eq(self._central_sum([columns[e].sum for e in range(k)], half))
             p = columns[k // 2].centre
 
             def marks(p, s):

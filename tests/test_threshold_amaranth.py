@@ -23,13 +23,17 @@ def frames_for(rng, lanes):
     return frames
 
 
-def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=64):
+def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=64, window=None):
+    """``k`` is the build's window; ``window`` the runtime one (default: k)."""
+    used = k if window is None else window
     if expected is None:
-        expected = [adaptive_threshold(f, k, c, polarity).astype(int) for f in frames]
+        expected = [adaptive_threshold(f, used, c, polarity).astype(int) for f in frames]
 
     def setup(ctx, dut):
         ctx.set(dut.c, c)
         ctx.set(dut.polarity, int(polarity))
+        if window is not None:
+            ctx.set(dut.window, window)
 
     check_stream_kernel(
         lambda: AdaptiveThreshold(max_width=max_width, k=k, lanes=lanes), frames, expected,
@@ -51,6 +55,22 @@ def test_threshold_amaranth_lanes1(seed, k, tmp_path):
 def test_threshold_amaranth_multilane(seed, lanes, k, tmp_path):
     rng = np.random.default_rng(seed)
     run(frames_for(rng, lanes), k, 4, Polarity.DARK, seed, lanes, tmp_path)
+
+
+@pytest.mark.parametrize("window", [3, 5, 7, 9])
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_threshold_amaranth_runtime_window(window, lanes, tmp_path):
+    """A build for k = 9 runs any odd window up to 9 exactly as golden with that window."""
+    rng = np.random.default_rng(window)
+    run(frames_for(rng, lanes), 9, 3, Polarity.BOTH, 2, lanes, tmp_path, window=window)
+
+
+@pytest.mark.parametrize("window", [0, 1, 4])
+def test_threshold_amaranth_unusable_window_counts_as_k(window, tmp_path):
+    rng = np.random.default_rng(11)
+    frames = frames_for(rng, 1)
+    expected = [adaptive_threshold(f, 9, 3, Polarity.BOTH).astype(int) for f in frames]
+    run(frames, 9, 3, Polarity.BOTH, 1, 1, tmp_path, expected=expected, window=window)
 
 
 def test_threshold_amaranth_wrong_expectation_fails(tmp_path):

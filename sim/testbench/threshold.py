@@ -17,12 +17,13 @@ from .kernel import KernelTB, deliberately_wrong
 def make_tb(dut):
     k = config()["k"]
 
-    def golden(frame, c=0, polarity=Polarity.DARK):
-        return adaptive_threshold(frame, k, c, polarity).astype(int)
+    def golden(frame, c=0, polarity=Polarity.DARK, window=k):
+        return adaptive_threshold(frame, window, c, polarity).astype(int)
 
-    def setup(dut, c=0, polarity=Polarity.DARK):
+    def setup(dut, c=0, polarity=Polarity.DARK, window=k):
         dut.c.value = c
         dut.polarity.value = int(polarity)
+        dut.window.value = window
 
     return KernelTB(dut, golden=golden, setup=setup, in_bits=8, out_bits=1, window=k)
 
@@ -45,7 +46,7 @@ def make_frames(rng, shapes):
 
 @cocotb.test()
 async def random_frames(dut):
-    """Odd sizes, all-0 and all-255 frames, several c and polarities, per seed."""
+    """Odd sizes, all-0 and all-255 frames, several c, polarities and runtime windows, per seed."""
     tb = make_tb(dut)
     for seed in tb.cfg["seeds"]:
         tb.seed(seed)
@@ -55,6 +56,9 @@ async def random_frames(dut):
         for c, polarity in [(5, Polarity.DARK), (0, Polarity.BRIGHT), (-7, Polarity.BOTH),
                             (int(rng.integers(-40, 41)), Polarity.BOTH)]:
             await tb.run(frames, c=c, polarity=polarity)
+        # Smaller runtime windows on the same build.
+        for window in (w for w in (3, 5, 15) if w < tb.cfg["k"]):
+            await tb.run(frames, c=4, polarity=Polarity.BOTH, window=window)
         assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
 
 
