@@ -11,7 +11,7 @@ from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.sim.cocotb_stream import config
 from lanner.sim.frames import pack
 
-from .kernel import KernelTB, deliberately_wrong
+from .kernel import KernelTB, binary_frame, deliberately_wrong
 
 
 def make_tb(dut):
@@ -27,10 +27,6 @@ def make_tb(dut):
 
     return KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
                     out_layout=moments_layout(width, height))
-
-
-def binary_frame(rng, rows, cols, density=0.5):
-    return (rng.random((rows, cols)) < density).astype(np.uint8)
 
 
 @cocotb.test()
@@ -65,17 +61,11 @@ async def real_frame(dut):
 @cocotb.test()
 async def malformed(dut):
     """Each malformed input pulses `error` and gives no record; the next good frame's is exact."""
-    tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        await tb.malformed(binary_frame, seed)
+    await make_tb(dut).malformed_per_seed(binary_frame)
 
 
 @cocotb.test()
 async def deliberately_wrong_expectation(dut):
     """Compares against a golden record with one field off by one: this test must FAIL."""
     tb = make_tb(dut)
-    tb.seed(tb.cfg["seeds"][0])
-    await tb.reset()
     await deliberately_wrong(tb, binary_frame(np.random.default_rng(7), 7, 11), tb.cfg["flip"])

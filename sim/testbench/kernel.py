@@ -120,6 +120,13 @@ class KernelTB(PortsTB):
         else:
             check_beats(expected, beats)
 
+    async def malformed_per_seed(self, make_frame, **runtime):
+        """:meth:`malformed` for every configured seed, each from a reset."""
+        for seed in self.cfg["seeds"]:
+            self.seed(seed)
+            await self.reset(**runtime)
+            await self.malformed(make_frame, seed, **runtime)
+
     async def malformed(self, make_frame, seed, **runtime):
         """Each malformed input pulses ``error``; the good frame after it comes out exact."""
         rng = np.random.default_rng(seed)
@@ -154,6 +161,11 @@ class KernelTB(PortsTB):
                 raise FrameMismatch(f"good frame after {name}: {mismatch}") from None
 
 
+def binary_frame(rng, rows, cols, density=0.5):
+    """A random binary frame (ints), for the binary kernels' testbenches."""
+    return (rng.random((rows, cols)) < density).astype(np.uint8)
+
+
 def malformed_sequences(make_frame, rng, max_width, rows=9, cols=13):
     """(name, beats) of each kind of malformed input of ``docs/malformed.md``."""
     beats = frame_beats(make_frame(rng, rows, cols))
@@ -175,8 +187,10 @@ def malformed_sequences(make_frame, rng, max_width, rows=9, cols=13):
 
 
 async def deliberately_wrong(tb, frame, flip, **runtime):
-    """Compare against golden with the pixel at ``flip`` (row, column) inverted, or for a record
-    the field ``flip`` off by one: must FAIL."""
+    """From a reset, compare against golden with the pixel at ``flip`` (row, column) inverted, or
+    for a record the field ``flip`` off by one: must FAIL."""
+    tb.seed(tb.cfg["seeds"][0])
+    await tb.reset(**runtime)
     expected = tb.golden(frame, **runtime)
     if tb.records:
         expected[flip] += 1

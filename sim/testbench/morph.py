@@ -9,7 +9,7 @@ import numpy as np
 from lanner import golden
 from lanner.sim.cocotb_stream import config
 
-from .kernel import KernelTB, deliberately_wrong
+from .kernel import KernelTB, binary_frame, deliberately_wrong
 
 
 def make_tb(dut):
@@ -19,10 +19,6 @@ def make_tb(dut):
         return operator(frame.astype(bool)).astype(int)
 
     return KernelTB(dut, golden=reference, setup=lambda dut: None, in_bits=1, out_bits=1, window=3)
-
-
-def binary_frame(rng, rows, cols, density=0.5):
-    return (rng.random((rows, cols)) < density).astype(np.uint8)
 
 
 @cocotb.test()
@@ -55,17 +51,11 @@ async def real_frame(dut):
 @cocotb.test()
 async def malformed(dut):
     """Each malformed input pulses `error`, then the next good frame comes out exact."""
-    tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        await tb.malformed(binary_frame, seed)
+    await make_tb(dut).malformed_per_seed(binary_frame)
 
 
 @cocotb.test()
 async def deliberately_wrong_expectation(dut):
     """Compares against a golden frame with one pixel flipped: this test must FAIL."""
     tb = make_tb(dut)
-    tb.seed(tb.cfg["seeds"][0])
-    await tb.reset()
     await deliberately_wrong(tb, binary_frame(np.random.default_rng(7), 7, 11), tb.cfg["flip"])

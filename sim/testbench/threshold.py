@@ -77,21 +77,14 @@ async def real_frame(dut):
 @cocotb.test()
 async def malformed(dut):
     """Each malformed input pulses `error`, then the next good frame comes out exact."""
-    tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        await tb.malformed(gray_frame, seed, c=0)
+    await make_tb(dut).malformed_per_seed(gray_frame, c=0)
 
 
 @cocotb.test()
 async def deliberately_wrong_expectation(dut):
     """Compares against a golden frame with one pixel flipped: this test must FAIL."""
     tb = make_tb(dut)
-    tb.seed(tb.cfg["seeds"][0])
-    await tb.reset()
-    frame = gray_frame(np.random.default_rng(7), 7, 11)
-    await deliberately_wrong(tb, frame, tb.cfg["flip"], c=3)
+    await deliberately_wrong(tb, gray_frame(np.random.default_rng(7), 7, 11), tb.cfg["flip"], c=3)
 
 
 @cocotb.test()
