@@ -12,6 +12,7 @@ from lanner.rtl.recall import Recall, status_layout
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import receive, send
 from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats
+from lanner.sim.testbench.recall import random_cases
 from recall_cases import ADVERSARIAL, serpentine
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
@@ -58,19 +59,9 @@ def check(cases, seed=1, max_passes=golden.recall.__defaults__[0], size=(32, 32)
     check_beats([r.image.astype(int) for r in results], beats)
 
 
-def random_cases(rng, count, largest=20):
-    cases = []
-    for _ in range(count):
-        shape = tuple(int(v) for v in rng.integers(1, largest, 2))
-        mask = rng.random(shape) < rng.uniform(0.3, 0.9)
-        marker = rng.random(shape) < rng.uniform(0.0, 0.1)
-        cases.append((marker, mask))
-    return cases
-
-
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_recall_amaranth_random(seed):
-    check(random_cases(np.random.default_rng(seed), 6), seed=seed)
+    check(random_cases(np.random.default_rng(seed), 6, 20), seed=seed)
 
 
 def test_recall_amaranth_cap_and_not_converged():
@@ -100,7 +91,7 @@ def test_recall_amaranth_adversarial():
 
 def test_recall_amaranth_wrong_expectation_fails():
     rng = np.random.default_rng(5)
-    marker, mask = random_cases(rng, 1)[0]
+    marker, mask = random_cases(rng, 1, 20)[0]
     beats, _ = simulate([(marker, mask)])
     expected = golden.recall(marker, mask).image.astype(int)
     expected[0, 0] ^= 1

@@ -33,10 +33,7 @@ def make_tb(dut):
 async def random_frames(dut):
     """Odd sizes, empty to full frames, with and without gates (inside, across and outside)."""
     tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         frames = [binary_frame(rng, r, c, d) for r, c in tb.cfg["shapes"]
                   for d in (0.0, 0.01, 0.3, 1.0)]
         await tb.run(frames)

@@ -48,10 +48,8 @@ def random_steps(rng, count):
 async def random_steps_per_seed(dut):
     """At least 1000 random steps per seed (random noise parameters, jumps, misses)."""
     tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await reset(dut)
-        params, steps = random_steps(np.random.default_rng(seed), tb.cfg["steps"])
+    async for rng in tb.each_seed():
+        params, steps = random_steps(rng, tb.cfg["steps"])
         await run(tb, steps, params)
 
 

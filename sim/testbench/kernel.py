@@ -53,6 +53,17 @@ class PortsTB:
             driver.gap = gap_out
             driver.seed(seed * 10 + 5 + n)
 
+    async def reset(self):
+        await reset(self.dut)
+
+    async def each_seed(self):
+        """For every configured seed: reseed the gaps, reset the kernel, yield a NumPy generator
+        of that seed for the test data."""
+        for seed in self.cfg["seeds"]:
+            self.seed(seed)
+            await self.reset()
+            yield np.random.default_rng(seed)
+
     async def settle(self, cycles=10):
         """Wait, then check that no sink holds a surplus beat and every source is drained."""
         await ClockCycles(self.dut.clk, cycles)
@@ -122,14 +133,12 @@ class KernelTB(PortsTB):
 
     async def malformed_per_seed(self, make_frame, **runtime):
         """:meth:`malformed` for every configured seed, each from a reset."""
-        for seed in self.cfg["seeds"]:
-            self.seed(seed)
-            await self.reset(**runtime)
-            await self.malformed(make_frame, seed, **runtime)
+        async for rng in self.each_seed():
+            await self.malformed(make_frame, rng, **runtime)
 
-    async def malformed(self, make_frame, seed, **runtime):
+    async def malformed(self, make_frame, rng, **runtime):
         """Each malformed input pulses ``error``; the good frame after it comes out exact."""
-        rng = np.random.default_rng(seed)
+        self.setup(self.dut, **runtime)
         for name, bad in malformed_sequences(make_frame, rng, self.cfg["max_width"]):
             good = make_frame(rng, 9, 13)
             errors = self.errors

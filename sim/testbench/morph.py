@@ -25,10 +25,7 @@ def make_tb(dut):
 async def random_frames(dut):
     """Odd sizes, sparse, dense, empty and full frames, per seed."""
     tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         frames = [binary_frame(rng, r, c, d) for r, c in tb.cfg["shapes"] for d in (0.1, 0.5, 0.9)]
         rows, cols = tb.cfg["shapes"][-1]
         frames += [np.zeros((rows, cols), np.uint8), np.ones((rows, cols), np.uint8)]

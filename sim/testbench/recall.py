@@ -64,10 +64,7 @@ def random_cases(rng, count, largest):
 async def random_frames(dut):
     """Random masks and markers of odd sizes, up to the build's maximum, per seed."""
     tb = TB(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         cases = random_cases(rng, 8, 24)
         full = (tb.cfg["max_height"], tb.cfg["max_width"])
         cases.append((rng.random(full) < 0.01, rng.random(full) < 0.6))
@@ -95,10 +92,7 @@ async def malformed(dut):
     """A malformed mask, or a marker of another size, pulses `error` and is dropped; the next
     good pair comes out exact."""
     tb = TB(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
 
         def bits(rng, rows, cols):
             return (rng.random((rows, cols)) < 0.6).astype(int)

@@ -57,10 +57,7 @@ class TB(PortsTB):
 async def random_frames(dut):
     """Windows inside, across every edge, larger than the maximum ROI, outside, empty."""
     tb = TB(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await reset(dut)
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         for window in WINDOWS:
             shape = tuple(int(v) for v in rng.integers(1, 40, 2))
             await tb.run([tb.frame(rng, *shape)], [window])
@@ -84,10 +81,7 @@ async def real_frame(dut):
 async def malformed(dut):
     """A malformed frame pulses `error`, stores nothing and reports nothing; the next is exact."""
     tb = TB(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await reset(dut)
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         for name, bad in malformed_sequences(tb.frame, rng, tb.cfg["max_width"]):
             errors = tb.errors
             tb.source.send(bad)

@@ -69,10 +69,7 @@ def random_rois(rng, count, largest):
 async def rois(dut):
     """Real aircraft ROIs, random ROIs of odd sizes (1×1 included), per seed."""
     tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await reset(dut)
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         cases = real_rois(tb.cfg) + random_rois(rng, 4, 30)
         cases.append((np.full((1, 1), 90, np.uint8), np.ones((1, 1), bool)))
         await run(tb, cases, c=int(rng.integers(4, 12)))

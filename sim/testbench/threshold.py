@@ -48,10 +48,7 @@ def make_frames(rng, shapes):
 async def random_frames(dut):
     """Odd sizes, all-0 and all-255 frames, several c, polarities and runtime windows, per seed."""
     tb = make_tb(dut)
-    for seed in tb.cfg["seeds"]:
-        tb.seed(seed)
-        await tb.reset()
-        rng = np.random.default_rng(seed)
+    async for rng in tb.each_seed():
         frames = make_frames(rng, [tuple(s) for s in tb.cfg["shapes"]])
         for c, polarity in [(5, Polarity.DARK), (0, Polarity.BRIGHT), (-7, Polarity.BOTH),
                             (int(rng.integers(-40, 41)), Polarity.BOTH)]:
