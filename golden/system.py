@@ -1,20 +1,27 @@
-"""The per-frame system of DESIGN §5, in the gateware's exact integer arithmetic.
+"""The per-frame system of DESIGN §5 and its extensions, in the gateware's exact integer arithmetic.
 
-For every frame: global adaptive threshold → gated centroid → ROI capture (the window was fixed
-before the frame) → ROI segmentation with recall → measurement → integer Kalman step → the next
+For every frame: global adaptive threshold → gate (sky rows while acquiring, the ROI while
+tracking) → gated centroid and blob table → ROI capture (the window was fixed before the frame)
+→ ROI segmentation with recall → measurement → integer Kalman step → confirmation → the next
 frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the gateware top will
 have to produce the same records, byte for byte.
 
 Choices this model fixes (``docs/system.md``):
 
 * The measurement is the silhouette's centroid in image coordinates and its bounding-box width,
-  in 16 fraction bits: ``x = (x0 << 16) + (Σx · 2¹⁶ + n/2) // n`` (rounded half up).
+  in 16 fraction bits: ``x = (x0 << 16) + (Σx · 2¹⁶ + n/2) // n`` (rounded half up). A silhouette
+  wider or taller than ``blob_max`` is no measurement (it is clutter the ROI grew into).
+* The sky limit: rows at or below ``limit - sky_margin`` are outside every gate and every ROI.
+  ``limit`` is the horizon row the host computes from attitude data, or, without it, the first
+  densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`).
 * While a track exists (tracking or coasting) the ROI is centred on the prediction, of side
-  ``wing + 2·margin + 1`` (predicted wingspan rounded to pixels), and the global centroid counts
-  only pixels inside it (the gate). While acquiring, the ROI is centred on the previous frame's
-  global centroid, of side ``global bbox width + 2·margin + 1``; with no global pixel there is no
-  ROI. Sides are cut to the build's maximum ROI.
-* A frame is a detection when the silhouette is not empty.
+  ``wing + 2·margin + 1`` (predicted wingspan rounded to pixels), and the gate is the ROI. While
+  acquiring, the ROI is centred on the previous frame's selected blob (the largest one that fits a
+  ``blob_max`` square, of at least ``blob_min`` pixels), of side ``blob width + 2·margin + 1``; no
+  blob, no ROI. Sides are cut to the build's maximum ROI.
+* A track is confirmed once ``confirm_n`` of the last ``confirm_m`` frames (this one included)
+  had a measurement, and stays confirmed until it is lost. A frame is a detection when it has a
+  measurement and its track is confirmed.
 """
 
 import enum
@@ -23,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _check
+from .blobs import blobs, select, sky_limit
 from .centroid import Moments, centroid
 from .gray import gray as to_gray
 from .kalman import F_POS, Kalman, Params, Status as TrackStatus
@@ -47,6 +55,7 @@ class Flags(enum.IntFlag):
     NONE = 0
     NOT_CONVERGED = 1    # the recall wave hit its pass cap
     SATURATED = 2        # a Kalman result was clamped
+    REJECTED = 4         # the silhouette was larger than blob_max: no measurement
 
 
 class Config(NamedTuple):
@@ -58,6 +67,13 @@ class Config(NamedTuple):
     k_r, c_r : ROI thresholds' window and offset (both polarities).
     margin : ROI margin around the wingspan, px.
     max_passes : recall pass cap.
+    blob_max, blob_min : largest side of a candidate blob and of a silhouette, px; fewest pixels
+        of a candidate blob.
+    sky_margin : rows kept clear above the sky limit, px.
+    sky_density : a row of the previous frame with ``width // sky_density`` set pixels is the
+        sky limit when the host sends none; 0 disables it.
+    confirm_n, confirm_m : a detection needs measurements in ``confirm_n`` of the last
+        ``confirm_m`` frames.
     kalman : :class:`~lanner.golden.kalman.Params`.
     """
     k_g: int = 15
@@ -67,6 +83,12 @@ class Config(NamedTuple):
     c_r: int = 8
     margin: int = 20
     max_passes: int = MAX_PASSES
+    blob_max: int = 96
+    blob_min: int = 3
+    sky_margin: int = 8
+    sky_density: int = 20
+    confirm_n: int = 3
+    confirm_m: int = 4
     kalman: Params = Params()
 
 
@@ -76,9 +98,12 @@ class Record(NamedTuple):
     status: int
     flags: int
     global_moments: Moments
+    blob: Moments               # the selected blob (EMPTY when none)
+    sky: int                    # rows 0 .. sky - 1 were inside the gates
     roi: Window
     passes: int
     silhouette: Moments
+    measured: bool
     detected: bool
     x: int          # measurement, image px with F_POS fraction bits (0 when not detected)
     y: int
@@ -98,7 +123,10 @@ class Record(NamedTuple):
             "flags": [f.name.lower() for f in Flags if f and self.flags & f],
             "roi": list(self.roi),
             "recall_passes": self.passes,
+            "measured": self.measured,
+            "sky_rows": self.sky,
             "global": self.global_moments._asdict(),
+            "blob": self.blob._asdict(),
             "silhouette": self.silhouette._asdict(),
             "predicted": {"x": self.prediction.x / scale, "y": self.prediction.y / scale,
                           "wing": self.prediction.wing / scale},
@@ -128,22 +156,58 @@ class System:
     def __init__(self, config=Config(), max_roi=MAX_ROI):
         self.config = config
         self.max_roi = _check.positive(max_roi, "max_roi")
+        for name in ("blob_max", "blob_min", "confirm_m", "confirm_n"):
+            _check.positive(getattr(config, name), name)
+        for name in ("sky_margin", "sky_density"):
+            if _check.integer(getattr(config, name), name) < 0:
+                raise ValueError(f"{name} must not be negative, not {getattr(config, name)}")
+        if config.confirm_n > config.confirm_m:
+            raise ValueError(f"confirm_n must be at most confirm_m ({config.confirm_m}), "
+                             f"not {config.confirm_n}")
         self.kalman = Kalman(config.kalman)
         self.frame = 0
         self.window = Window(0, 0, 0, 0)   # no ROI before the first frame
-        self.gated = False
+        self.tracking = False
+        self.sky_estimate = None            # from the previous frame
+        self.history = 0                    # measurement bits of the last confirm_m frames
+        self.confirmed = False              # this track has been confirmed
 
-    def step(self, image):
-        """Process one frame (2-D uint8 gray, or H×W×3 uint8 BGR); return its :class:`Record`."""
+    def step(self, image, horizon=None):
+        """Process one frame; return its :class:`Record`.
+
+        Parameters
+        ----------
+        image : numpy.ndarray
+            2-D uint8 gray, or H×W×3 uint8 BGR.
+        horizon : int, optional
+            The horizon's image row from attitude data; without it the sky limit comes from the
+            previous frame (``sky_density``).
+        """
         image = np.asarray(image)
         if image.ndim == 3:
             image = to_gray(image)
         image = _check.gray_image(image)
         cfg = self.config
-        window, gated = self.window, self.gated
+        height, width = image.shape
+        if horizon is not None:
+            limit = _check.integer(horizon, "horizon")
+        else:
+            limit = self.sky_estimate if self.sky_estimate is not None else height + cfg.sky_margin
+        sky = min(max(limit - cfg.sky_margin, 0), height)
+        window = self.window
+        if window.y + window.h > sky:
+            window = Window(window.x, window.y, window.w, max(min(window.h, sky - window.y), 0))
+        gate = tuple(window) if self.tracking else (0, 0, width, sky)
 
         binary = adaptive_threshold(image, cfg.k_g, cfg.c_g, cfg.polarity)
-        moments = centroid(binary, tuple(window) if gated else None)
+        if cfg.sky_density:
+            self.sky_estimate = sky_limit(binary, cfg.sky_density)
+        gated = np.zeros_like(binary)
+        gx, gy, gw, gh = gate
+        gated[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = \
+            binary[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)]
+        moments = centroid(gated)
+        blob = select(blobs(gated), cfg.blob_max, cfg.blob_min)
         gray_roi, stored = capture(image, window, self.max_roi)
         marker_roi, _ = capture(binary, window, self.max_roi)
 
@@ -154,41 +218,51 @@ class System:
             passes, silhouette = seg.passes, seg.moments
             if not seg.converged:
                 flags |= Flags.NOT_CONVERGED
-        detected = silhouette.count > 0
+        measured = silhouette.count > 0
+        if measured and max(silhouette.xmax - silhouette.xmin,
+                            silhouette.ymax - silhouette.ymin) >= cfg.blob_max:
+            measured = False
+            flags |= Flags.REJECTED
         x = y = wing = 0
-        if detected:
+        if measured:
             n = silhouette.count
             x = (stored.x << F_POS) + _round_div(silhouette.sum_x << F_POS, n)
             y = (stored.y << F_POS) + _round_div(silhouette.sum_y << F_POS, n)
             wing = silhouette.width << F_POS
-        prediction = self.kalman.step((x, y, wing) if detected else None)
+        prediction = self.kalman.step((x, y, wing) if measured else None)
         if prediction.saturated:
             flags |= Flags.SATURATED
         status = {TrackStatus.IDLE: Status.ACQUIRING, TrackStatus.TRACKING: Status.TRACKING,
                   TrackStatus.COASTING: Status.COASTING, TrackStatus.LOST: Status.LOST}[prediction.status]
+        self.history = (self.history << 1 | measured) & ((1 << cfg.confirm_m) - 1)
+        self.tracking = status in (Status.TRACKING, Status.COASTING)
+        self.confirmed = self.tracking and (
+            self.confirmed or bin(self.history).count("1") >= cfg.confirm_n)
+        detected = measured and self.confirmed
 
         # The next frame's ROI and gate, fixed now.
         half_px = 1 << (F_POS - 1)
-        if status in (Status.TRACKING, Status.COASTING):
+        if self.tracking:
             self.window = _square((prediction.x + half_px) >> F_POS, (prediction.y + half_px) >> F_POS,
                                   max((prediction.wing + half_px) >> F_POS, 0), cfg.margin,
                                   self.max_roi)
-            self.gated = True
-        elif moments.count:
-            self.window = _square(_round_div(moments.sum_x, moments.count),
-                                  _round_div(moments.sum_y, moments.count),
-                                  moments.xmax - moments.xmin + 1, cfg.margin, self.max_roi)
-            self.gated = False
+        elif blob is not None:
+            self.window = _square(_round_div(blob.sum_x, blob.count),
+                                  _round_div(blob.sum_y, blob.count),
+                                  blob.xmax - blob.xmin + 1, cfg.margin, self.max_roi)
         else:
-            self.window, self.gated = Window(0, 0, 0, 0), False
+            self.window = Window(0, 0, 0, 0)
 
-        record = Record(self.frame, int(status), int(flags), moments, stored, passes, silhouette,
-                        detected, x, y, wing, prediction)
+        record = Record(self.frame, int(status), int(flags), moments, blob or EMPTY, sky, stored,
+                        passes, silhouette, measured, detected, x if detected else 0,
+                        y if detected else 0, wing if detected else 0, prediction)
         self.frame += 1
         return record
 
 
-def run(frames, config=Config(), max_roi=MAX_ROI):
-    """Records of a whole frame sequence."""
+def run(frames, config=Config(), max_roi=MAX_ROI, horizons=None):
+    """Records of a whole frame sequence (``horizons``: one horizon row or None per frame)."""
     system = System(config, max_roi)
-    return [system.step(frame) for frame in frames]
+    if horizons is None:
+        return [system.step(frame) for frame in frames]
+    return [system.step(frame, horizon) for frame, horizon in zip(frames, horizons, strict=True)]

@@ -85,7 +85,8 @@ def evaluate_rendered(suite="small", seed=0):
             for n, (image, truth) in enumerate(render_sequence(
                     ENCOUNTERS[name], camera, frames=count, fps=count / 27.0, clouds=level,
                     seed=seed)):
-                record = system.step(image).as_json()
+                # The horizon row stands for what the host computes from the INS attitude.
+                record = system.step(image, truth["horizon_row"]).as_json()
                 frame = _score_rendered(record, truth, name, level)
                 if truth["visible"]:
                     frame["crop"] = _crop(image, truth["x"], truth["y"])

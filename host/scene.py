@@ -183,7 +183,7 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
                  "range_m": float(np.linalg.norm(relative)),
                  "direction_cam": (p_cam / np.linalg.norm(p_cam)).tolist(),
                  "subtended_rad": 2 * math.atan(WINGSPAN / (2 * np.linalg.norm(relative))),
-                 "visible": False, "x": None, "y": None, "wing_px": None}
+                 "horizon_row": horizon_row, "visible": False, "x": None, "y": None, "wing_px": None}
         if target is not None:
             x0, y0, coverage, shaded = target
             ys, xs = np.mgrid[y0:y0 + coverage.shape[0], x0:x0 + coverage.shape[1]]

@@ -37,7 +37,8 @@ def test_run_on_a_frame_folder(frame_folder, tmp_path):
     assert main(["run", str(folder), "--backend", "golden", "--out", str(out), "--hfov", "60"]) == 0
     results = read_results(out)
     assert [r["frame"] for r in results] == list(range(8))
-    for result, (x, y) in zip(results[1:], truth[1:]):
+    # Frame 0 places the ROI, frames 1-3 confirm the track (3 of 4): reported from frame 3 on.
+    for result, (x, y) in zip(results[3:], truth[3:]):
         assert result["detected"] and abs(result["x"] - x) < 1 and abs(result["y"] - y) < 1
         assert result["status"] == "tracking" and 9 <= result["wing_px"] <= 15
         assert result["bearing_deg"] is not None
@@ -60,7 +61,7 @@ def test_run_on_a_video(tmp_path):
     out = tmp_path / "video.jsonl"
     assert main(["run", str(video), "--out", str(out)]) == 0
     results = read_results(out)
-    assert len(results) == 10 and sum(r["detected"] for r in results) >= 8
+    assert len(results) == 10 and sum(r["detected"] for r in results) >= 6
 
 
 @pytest.mark.parametrize("make, message", [

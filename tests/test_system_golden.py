@@ -1,11 +1,12 @@
-"""The golden per-frame system: acquisition, tracking, gating, coasting, loss, result contract."""
+"""The golden per-frame system: acquisition, tracking, gating, coasting, loss, confirmation, sky
+limit, blob selection, result contract."""
 
 import cv2
 import numpy as np
 import pytest
 
 from lanner.golden.kalman import F_POS, Params
-from lanner.golden.system import Config, Status, System, run
+from lanner.golden.system import Config, Flags, Status, System, run
 from synthetic import moving_target
 
 
@@ -13,7 +14,10 @@ def test_acquires_and_tracks_a_moving_target():
     frames, truth = moving_target()
     records = run(frames)
     assert records[0].status == Status.ACQUIRING and not records[0].detected
-    for record, (x, y) in zip(records[1:], truth[1:]):
+    # Measured from frame 1 on; reported once 3 of the last 4 frames were measured.
+    assert [r.measured for r in records[:4]] == [False, True, True, True]
+    assert [r.detected for r in records[:4]] == [False, False, False, True]
+    for record, (x, y) in zip(records[3:], truth[3:]):
         assert record.status == Status.TRACKING and record.detected
         # The silhouette may take a neighbour pixel: its centroid is within a pixel of the centre.
         assert abs(record.x / (1 << F_POS) - x) < 1 and abs(record.y / (1 << F_POS) - y) < 1
@@ -49,6 +53,61 @@ def test_gate_ignores_a_distractor_while_tracking():
         assert record.status == Status.TRACKING
         g = record.global_moments
         assert g.count and g.xmax < 180, "the gate should keep the distractor out"
+
+
+def test_acquisition_takes_the_largest_compact_blob():
+    frames, truth = moving_target(frames=6)
+    for frame in frames:
+        frame[5:8, 5] = 90          # a 3-pixel speck: smaller than the target
+        frame[100:103, :] = 60      # a band across the frame: too wide to be a candidate
+    records = run(frames)
+    assert records[0].blob.xmin == truth[0][0] - 4
+    assert records[1].measured and abs((records[1].silhouette.xmin + records[1].roi.x)
+                                       - (truth[1][0] - 4)) <= 1
+
+
+def test_nothing_below_the_sky_limit():
+    frames, truth = moving_target(frames=8)
+    below = truth[0][1] - 5 + 8      # the horizon 5 rows above the target, plus the margin
+    records = run(frames, horizons=[below] * 8)
+    assert not any(r.measured for r in records)
+    assert all(r.sky == below - 8 and r.global_moments.count == 0 for r in records)
+    assert any(r.detected for r in run(frames, horizons=[119] * 8))
+
+
+def test_sky_limit_from_dense_rows_without_attitude():
+    frames, _ = moving_target(frames=6)
+    for frame in frames:
+        frame[100:] = np.where(np.arange(200) % 3, 60, 200).astype(np.uint8)   # "ground"
+    records = run(frames)
+    assert records[0].sky == 120 and all(r.sky < 100 for r in records[1:])
+    assert records[-1].detected
+
+
+def test_oversized_silhouette_is_no_measurement():
+    frames, _ = moving_target(frames=6)
+    records = run(frames, Config(blob_max=8))     # the cross is 9 px wide
+    assert not any(r.measured for r in records)
+    frames, _ = moving_target(frames=6, speed=(0.0, 0.0))
+    frames[3][30:50, 50:70] = 90                  # the ROI grows into a block
+    record = run(frames, Config(blob_max=12))[3]
+    assert not record.measured and record.flags & Flags.REJECTED
+
+
+def test_an_unconfirmed_track_reports_nothing():
+    frames, _ = moving_target(frames=12, hidden={2, 4, 6, 8, 10})
+    records = run(frames, Config(confirm_n=3, confirm_m=3))
+    assert any(r.measured for r in records) and not any(r.detected for r in records)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("blob_max", 0, "blob_max must be a positive integer, not 0"),
+    ("confirm_n", 5, "confirm_n must be at most confirm_m"),
+    ("sky_margin", -1, "sky_margin must not be negative, not -1"),
+])
+def test_rejects_bad_config(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        System(Config()._replace(**{field: value}))
 
 
 def test_record_contract_fields():

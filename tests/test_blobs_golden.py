@@ -1,0 +1,101 @@
+"""Golden blob stage: streaming connected components against OpenCV, selection, sky limit."""
+
+import cv2
+import numpy as np
+import pytest
+import scipy.ndimage as ndi
+
+from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.golden.centroid import Moments
+
+
+def _oracle(image):
+    """Every 8-connected component's moments, from OpenCV's labelling."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(image.astype(np.uint8), connectivity=8)
+    found = []
+    for i in range(1, n):
+        ys, xs = np.nonzero(labels == i)
+        x, y, w, h, count = stats[i]
+        found.append(Moments(int(count), int(xs.sum()), int(ys.sum()), int(x), int(x + w - 1),
+                             int(y), int(y + h - 1)))
+    return sorted(found)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_blobs_random_against_opencv(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        shape = tuple(rng.integers(1, 48, 2))
+        image = rng.random(shape) < rng.uniform(0.05, 0.7)
+        assert sorted(blobs(image)) == _oracle(image)
+
+
+CASES = {
+    # name: (image rows, number of blobs)
+    "diagonal touch joins": (["10", "01"], 1),
+    "one column apart stays apart": (["101"], 2),
+    "u shape merges late": (["101", "101", "111"], 1),
+    "w shape merges three": (["10101", "10101", "11111"], 1),
+    "spiral": (["11111", "00001", "11101", "10001", "11111"], 1),
+    "full row": (["1111111"], 1),
+    "empty": (["000", "000"], 0),
+}
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_blobs_small_cases(name):
+    rows, count = CASES[name]
+    image = np.array([[c == "1" for c in row] for row in rows])
+    found = blobs(image)
+    assert len(found) == count and sorted(found) == _oracle(image)
+
+
+def test_blobs_complete_in_stream_order():
+    image = np.zeros((6, 8), bool)
+    image[0, 6] = True              # completes after row 0
+    image[1:4, 0] = True            # completes after row 3
+    image[2:5, 3] = True            # completes after row 4
+    assert [m.xmin for m in blobs(image)] == [6, 0, 3]
+
+
+def test_blobs_on_real_threshold_image(halmstad_frames):
+    from lanner.golden import Polarity, adaptive_threshold
+    frame = cv2.imread(str(halmstad_frames[0]), cv2.IMREAD_GRAYSCALE)
+    binary = adaptive_threshold(frame, 15, 20, Polarity.BOTH)
+    assert sorted(blobs(binary)) == _oracle(binary)
+
+
+def _m(count, xmin, ymin, side=1):
+    return Moments(count, 0, 0, xmin, xmin + side - 1, ymin, ymin + side - 1)
+
+
+def test_select_largest_fitting_blob():
+    small, big, huge = _m(3, 5, 5, 2), _m(10, 20, 5, 4), _m(500, 0, 0, 40)
+    assert select([small, huge, big], max_side=32, min_count=2) == big
+    assert select([small], max_side=32, min_count=4) is None
+    assert select([], max_side=32, min_count=1) is None
+
+
+def test_select_ties_are_independent_of_order():
+    a, b = _m(6, 10, 3, 3), _m(6, 2, 7, 3)
+    assert select([a, b], 8, 1) == select([b, a], 8, 1) == a      # the higher one wins
+
+
+def test_select_rejects_bad_parameters():
+    with pytest.raises(ValueError, match="max_side must be a positive integer, not 0"):
+        select([], 0, 1)
+    with pytest.raises(ValueError, match="min_count must be a positive integer"):
+        select([], 4, -1)
+
+
+def test_sky_limit_is_the_first_dense_row():
+    rng = np.random.default_rng(3)
+    image = np.zeros((50, 200), bool)
+    image[10, 40:45] = True                  # an aircraft: not dense
+    image[30:] = rng.random((20, 200)) < 0.3
+    counts = ndi.sum_labels(image, np.arange(50)[:, None].repeat(200, 1), np.arange(50))
+    expected = next(y for y, n in enumerate(counts) if n >= 10)
+    assert sky_limit(image, 20) == expected
+    assert sky_limit(np.zeros((7, 9), bool), 20) == 7
+    with pytest.raises(ValueError, match="density must be a positive integer"):
+        sky_limit(image, 0)
