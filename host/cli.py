@@ -21,15 +21,18 @@ def _run(args):
     import json
 
     from ..golden.system import System
+    from .annotate import VideoAnnotator
     from .frames import InputError, open_frames
 
     if args.backend != "golden":
         print(f"lanner run: error: the {args.backend} backend is not built yet; use --backend golden",
               file=sys.stderr)
         return 2
+    video = None
     try:
         source = open_frames(args.input, fps=args.fps)
         system = System()
+        video = VideoAnnotator(args.video, source.fps) if args.video else None
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with open(args.out, "w") as out:
             for n, frame in enumerate(source):
@@ -37,13 +40,19 @@ def _run(args):
                 if args.hfov is not None:
                     record["bearing_deg"] = _bearing(record, frame.shape[1], args.hfov)
                 out.write(json.dumps(record) + "\n")
+                if video:
+                    video.add(frame, record)
                 _progress(n + 1, source.count)
     except InputError as error:
         _progress_end()
         print(f"lanner run: error: {error}", file=sys.stderr)
         return 1
+    finally:
+        if video:
+            video.close()
     _progress_end()
-    print(f"lanner run: {system.frame} frames, results in {args.out}", file=sys.stderr)
+    print(f"lanner run: {system.frame} frames, results in {args.out}"
+          + (f", annotated video {args.video}" if args.video else ""), file=sys.stderr)
     return 0
 
 
@@ -83,7 +92,7 @@ def _scene(args):
 
 
 def _eval(args):
-    from .evaluate import evaluate_aot, evaluate_halmstad, evaluate_rendered, write_report
+    from .evaluate import evaluate_aot, evaluate_halmstad, evaluate_rendered, targets, write_report
 
     rendered, frames = evaluate_rendered(args.suite, args.seed)
     report = {"rendered": rendered}
@@ -95,12 +104,14 @@ def _eval(args):
                                                       per_clip)
     if real is not None and (real / "aot").is_dir():
         report["aot_false_alarms"] = evaluate_aot(real / "aot")
+    report["targets"] = targets(frames, report.get("halmstad_dev"))
     write_report(args.out, report, frames)
     overall = rendered["overall"]
     print(f"lanner eval: rendered {overall['frames']} frames, detection rate "
           f"{overall['detection_rate']:.2f}, false alarms per frame "
-          f"{overall['false_alarms_per_frame']:.2f}; report in {args.out / 'report.json'}",
-          file=sys.stderr)
+          f"{overall['false_alarms_per_frame']:.2f}; goals met "
+          f"{sum(t['met'] for t in report['targets'].values())} of {len(report['targets'])}; "
+          f"report in {args.out / 'report.json'}", file=sys.stderr)
     return 0
 
 
@@ -147,6 +158,8 @@ def main(argv=None):
                      help="results, one JSON object per frame (default: %(default)s)")
     run.add_argument("--hfov", type=float, help="horizontal field of view, degrees (adds bearing)")
     run.add_argument("--fps", type=float, help="frame rate of a frame folder")
+    run.add_argument("--video", type=Path,
+                     help="also write an annotated MP4 video (ROI, blob, detection, status)")
     run.set_defaults(handler=_run)
     from .scene import CLOUDS, ENCOUNTERS
     scene = commands.add_parser("scene", help="render an encounter with ground truth")

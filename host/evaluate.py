@@ -22,7 +22,7 @@ from ..golden.system import System
 from .scene import ENCOUNTERS, Camera, render_sequence
 
 __all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
-           "write_report"]
+           "targets", "write_report"]
 
 WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
 SUITES = {
@@ -199,6 +199,40 @@ def evaluate_aot(aot_dir, downscale=6):
         results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
     return {"frames": len(results), "downscale": downscale,
             "false_alarms_per_frame": sum(r["false_alarm"] for r in results) / max(len(results), 1)}
+
+
+def targets(rendered_frames, halmstad=None):
+    """The evaluation issue's goals beside what was reached, each with ``met``.
+
+    Goals: >= 95 % of frames detected for wingspans >= 2 px in clear, low and medium clouds at
+    <= 1 false alarm per 1000 frames; centroid RMS <= 0.15 px at 1 km (hits at 750-1250 m);
+    >= 90 % of labelled real frames at <= 0.01 false alarms per frame; tracking in high clouds.
+    """
+    def goal(value, limit, at_most):
+        met = value is not None and (value <= limit if at_most else value >= limit)
+        return {"value": value, "goal": limit, "at_most": at_most, "met": bool(met)}
+
+    calm = [f for f in rendered_frames if f["clouds"] != "high"]
+    visible = [f for f in calm if f["wing_px"] is not None and f["wing_px"] >= 2]
+    near_1km = [f["error_px"] for f in calm if f["hit"] and 750 <= f["range_m"] < 1250]
+    high = [f for f in rendered_frames if f["clouds"] == "high" and f["wing_px"] is not None]
+    result = {
+        "rendered_detection_rate_wing_2px": goal(
+            sum(f["hit"] for f in visible) / len(visible) if visible else None, 0.95, False),
+        "rendered_false_alarms_per_1000_frames": goal(
+            1000 * sum(f["false_alarm"] for f in calm) / len(calm) if calm else None, 1.0, True),
+        "centroid_rms_px_at_1km": goal(
+            float(np.sqrt(np.mean(np.square(near_1km)))) if near_1km else None, 0.15, True),
+        # Every high-cloud render starts in the clouds: this is acquisition there, not only
+        # tracking through them once acquired.
+        "rendered_high_clouds_detection_rate": goal(
+            sum(f["hit"] for f in high) / len(high) if high else None, 0.95, False),
+    }
+    if halmstad is not None:
+        result["real_detection_rate"] = goal(halmstad["overall"]["detection_rate"], 0.9, False)
+        result["real_false_alarms_per_frame"] = goal(
+            halmstad["overall"]["false_alarms_per_frame"], 0.01, True)
+    return result
 
 
 def write_report(out_dir, report, rendered_frames):

@@ -58,10 +58,20 @@ def test_run_on_a_video(tmp_path):
     for frame in frames:
         writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
     writer.release()
-    out = tmp_path / "video.jsonl"
-    assert main(["run", str(video), "--out", str(out)]) == 0
+    out, annotated = tmp_path / "video.jsonl", tmp_path / "annotated.mp4"
+    assert main(["run", str(video), "--out", str(out), "--video", str(annotated)]) == 0
     results = read_results(out)
     assert len(results) == 10 and sum(r["detected"] for r in results) >= 6
+    # The annotated video has every frame, at the input's size, with the detection drawn.
+    capture = cv2.VideoCapture(str(annotated))
+    written = []
+    while (frame := capture.read()[1]) is not None:
+        written.append(frame)
+    assert len(written) == 10 and written[0].shape[:2] == frames[0].shape
+    last = results[-1]
+    x, y = int(round(last["x"])), int(round(last["y"]))
+    green = written[-1][y - 4:y + 5, x - 4:x + 5]
+    assert ((green[..., 1] > 150) & (green[..., 2] < 100)).any()
 
 
 @pytest.mark.parametrize("make, message", [

@@ -14,6 +14,9 @@ def test_small_eval_writes_report_and_plots(tmp_path):
     assert 0 <= rendered["false_alarms_per_frame"] <= 1
     assert set(report["rendered"]["cases"]) == {"head-on/clear", "head-on/medium",
                                                 "crossing/clear", "crossing/medium"}
+    goals = report["targets"]
+    assert {"rendered_detection_rate_wing_2px", "centroid_rms_px_at_1km"} <= set(goals)
+    assert all(isinstance(goal["met"], bool) for goal in goals.values())
     assert (tmp_path / "detection_vs_range.png").stat().st_size > 0
     assert (tmp_path / "misses.png").stat().st_size > 0 or (tmp_path / "hits.png").stat().st_size > 0
 
