@@ -2,8 +2,9 @@
 
 Drawn on each frame: the sky limit (yellow line; nothing below it is searched), the ROI (blue),
 the selected acquisition blob (cyan, while acquiring), the measurement (green when reported,
-orange when measured but the track is not confirmed yet) with its wingspan as a bar, and a
-status line.
+orange when measured but the track is not confirmed yet) with its wingspan as a bar, a status
+line and, once a track has a range estimate, range, time to closest approach, miss distance and
+the alert.
 """
 
 import cv2
@@ -14,7 +15,7 @@ from .frames import InputError
 __all__ = ["VideoAnnotator"]
 
 _COLOURS = {"sky": (0, 220, 255), "roi": (255, 120, 0), "blob": (255, 255, 0),
-            "detected": (0, 220, 0), "measured": (0, 140, 255), "text": (255, 255, 255)}
+            "detected": (0, 220, 0), "measured": (0, 140, 255), "text": (255, 255, 255), "alert": (0, 0, 255)}
 
 
 class VideoAnnotator:
@@ -66,6 +67,11 @@ class VideoAnnotator:
             text += f"  x {record['x']:.2f} y {record['y']:.2f} wing {record['wing_px']:.0f} px"
         cv2.putText(image, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _COLOURS["text"], 1,
                     cv2.LINE_AA)
+        if record.get("range_m") is not None:
+            threat = (f"range {record['range_m']:.0f} m  tcpa {record['tcpa_s']:.1f} s  "
+                      f"miss {record['miss_m']:.0f} m" + ("  ALERT" if record["alert"] else ""))
+            cv2.putText(image, threat, (6, 34), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                        _COLOURS["alert" if record["alert"] else "text"], 1, cv2.LINE_AA)
         self.writer.write(image)
 
     def close(self):

@@ -21,7 +21,9 @@ def _run(args):
     import json
 
     from ..golden.system import System
+    from ..golden.sarse import CameraModel
     from .annotate import VideoAnnotator
+    from .estimate import LEVEL, ThreatEstimator, find_scenario
     from .frames import InputError, open_frames
 
     if args.backend != "golden":
@@ -30,15 +32,27 @@ def _run(args):
         return 2
     video = None
     try:
-        source = open_frames(args.input, fps=args.fps)
-        system = System()
+        scenario = find_scenario(args.input)
+        frames_path = Path(args.input)
+        if scenario and frames_path.resolve() == scenario.folder.resolve():
+            frames_path = scenario.folder / "frames"
+        source = open_frames(frames_path, fps=args.fps or (scenario.fps if scenario else None))
+        hfov = args.hfov if args.hfov is not None else (scenario.camera.hfov if scenario else None)
+        if hfov is None:
+            print("lanner run: no --hfov: no bearing, range or collision risk", file=sys.stderr)
+        system, threat = System(), None
         video = VideoAnnotator(args.video, source.fps) if args.video else None
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with open(args.out, "w") as out:
             for n, frame in enumerate(source):
-                record = system.step(frame).as_json()
-                if args.hfov is not None:
-                    record["bearing_deg"] = _bearing(record, frame.shape[1], args.hfov)
+                ownship = scenario.ownship[n] if scenario and n < len(scenario.ownship) else LEVEL
+                record = system.step(frame, ownship["horizon"]).as_json()
+                if hfov is not None:
+                    record["bearing_deg"] = _bearing(record, frame.shape[1], hfov)
+                    if threat is None:
+                        camera = CameraModel(frame.shape[1], frame.shape[0], hfov)
+                        threat = ThreatEstimator(camera, source.fps or 10.0, args.filter)
+                    record.update(threat.step(record, ownship))
                 out.write(json.dumps(record) + "\n")
                 if video:
                     video.add(frame, record)
@@ -156,8 +170,12 @@ def main(argv=None):
                      help="where the pipeline runs (default: %(default)s)")
     run.add_argument("--out", type=Path, default=Path("results.jsonl"),
                      help="results, one JSON object per frame (default: %(default)s)")
-    run.add_argument("--hfov", type=float, help="horizontal field of view, degrees (adds bearing)")
+    run.add_argument("--hfov", type=float,
+                     help="horizontal field of view, degrees (adds bearing, range and collision "
+                          "risk; a scene folder brings its own)")
     run.add_argument("--fps", type=float, help="frame rate of a frame folder")
+    run.add_argument("--filter", choices=["ukf", "ekf"], default="ukf",
+                     help="relative-state estimator for range and risk (default: %(default)s)")
     run.add_argument("--video", type=Path,
                      help="also write an annotated MP4 video (ROI, blob, detection, status)")
     run.set_defaults(handler=_run)

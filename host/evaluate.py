@@ -18,8 +18,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..golden.risk import AlertRule, closest_approach
+from ..golden.sarse import CameraModel
 from ..golden.system import System
-from .scene import ENCOUNTERS, Camera, render_sequence
+from .estimate import ThreatEstimator
+from .scene import ENCOUNTERS, WINGSPAN, Camera, render_sequence
 
 __all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
            "targets", "write_report"]
@@ -80,22 +83,61 @@ def evaluate_rendered(suite="small", seed=0):
     for name in encounters:
         for level in clouds:
             system = System()
+            fps = count / 27.0
+            threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
             frames = []
             # A sweep from the encounter's start to about 300 m, whatever the closing speed.
             for n, (image, truth) in enumerate(render_sequence(
-                    ENCOUNTERS[name], camera, frames=count, fps=count / 27.0, clouds=level,
-                    seed=seed)):
-                # The horizon row stands for what the host computes from the INS attitude.
+                    ENCOUNTERS[name], camera, frames=count, fps=fps, clouds=level, seed=seed)):
+                # The horizon row and the own ship's motion stand for what the INS reports.
                 record = system.step(image, truth["horizon_row"]).as_json()
+                estimate = threat.step(record, {
+                    "acceleration": truth["own_acceleration_ned"],
+                    "velocity": truth["own_velocity_ned"], "attitude": (0.0, 0.0, 0.0)})
                 frame = _score_rendered(record, truth, name, level)
+                frame["threat"] = _score_threat(estimate, truth)
                 if truth["visible"]:
                     frame["crop"] = _crop(image, truth["x"], truth["y"])
                 frames.append(frame)
-            cases[f"{name}/{level}"] = _summary(frames, camera.focal)
+            cases[f"{name}/{level}"] = _summary(frames, camera.focal) | {
+                "threat": _threat_summary(frames)}
             per_frame += frames
     return {"suite": suite, "camera": {"width": camera.width, "height": camera.height,
                                        "hfov": camera.hfov},
             "overall": _summary(per_frame, camera.focal), "cases": cases}, per_frame
+
+
+def _score_threat(estimate, truth):
+    """The estimate beside the truth of one frame."""
+    p = np.subtract(truth["intruder_ned"], truth["own_ned"])
+    v = np.subtract(truth["intruder_velocity_ned"], truth["own_velocity_ned"])
+    tcpa, miss = closest_approach(p, v)
+    return {"t": truth["t"], "range_m": truth["range_m"], "tcpa_s": tcpa, "miss_m": miss,
+            "estimate": estimate}
+
+
+def _threat_summary(frames):
+    """Range, wingspan, CPA errors and alert timing of one encounter's estimates."""
+    tracked = [f["threat"] for f in frames if f["threat"]["estimate"]["range_m"] is not None]
+    last = frames[-1]["threat"]
+    expected = min(f["threat"]["miss_m"] for f in frames) < AlertRule().miss_m
+    alerts = [f["threat"] for f in frames if f["threat"]["estimate"]["alert"]]
+    summary = {"tracked_frames": len(tracked), "alert_expected": expected,
+               "first_alert_tcpa_s": alerts[0]["tcpa_s"] if alerts else None,
+               "true_miss_m": last["miss_m"]}
+    if tracked:
+        def relative(key):
+            return [f["estimate"][key] / f[key] - 1 for f in tracked if f[key] > 1]
+        range_errors, tcpa_errors = relative("range_m"), relative("tcpa_s")
+        summary.update({
+            "track_start_s": tracked[0]["t"],
+            "range_error_rel_median": float(np.median(np.abs(range_errors))),
+            "range_error_rel_last": range_errors[-1] if range_errors else None,
+            "tcpa_error_rel_median": float(np.median(np.abs(tcpa_errors))) if tcpa_errors else None,
+            "wingspan_error_m_last": tracked[-1]["estimate"]["wingspan_m"] - WINGSPAN,
+            "miss_error_m_last": tracked[-1]["estimate"]["miss_m"] - tracked[-1]["miss_m"],
+        })
+    return summary
 
 
 def _crop(image, x, y, half=16):
@@ -268,4 +310,26 @@ def write_report(out_dir, report, rendered_frames):
     rate_axes.legend(fontsize=7)
     figure.tight_layout()
     figure.savefig(out_dir / "detection_vs_range.png", dpi=100)
+    plt.close(figure)
+    _plot_threat(plt, out_dir, rendered_frames)
+
+
+def _plot_threat(plt, out_dir, rendered_frames):
+    """Range and time-to-CPA errors of the estimates over time, per encounter (clear sky)."""
+    figure, (range_axes, tcpa_axes) = plt.subplots(1, 2, figsize=(11, 4))
+    for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
+        threat = [f["threat"] for f in rendered_frames if (f["encounter"], f["clouds"]) == case
+                  and f["threat"]["estimate"]["range_m"] is not None]
+        if not threat:
+            continue
+        t = [f["t"] for f in threat]
+        range_axes.plot(t, [100 * (f["estimate"]["range_m"] / f["range_m"] - 1) for f in threat],
+                        label="/".join(case))
+        tcpa_axes.plot(t, [100 * (f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1)
+                           if f["tcpa_s"] > 1 else np.nan for f in threat], label="/".join(case))
+    range_axes.set(xlabel="time (s)", ylabel="range error (%)", ylim=(-60, 60))
+    tcpa_axes.set(xlabel="time (s)", ylabel="time to closest approach error (%)", ylim=(-60, 60))
+    range_axes.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(out_dir / "threat_vs_time.png", dpi=100)
     plt.close(figure)

@@ -77,6 +77,14 @@ class Encounter:
                     + 0.5 * np.multiply(self.intruder_acceleration, t * t))
         return own, intruder, math.atan2(v[1], v[0])
 
+    def own_motion(self, t):
+        """The own aircraft's (velocity, acceleration) in NED at time t, as its INS reports them."""
+        velocity, acceleration = np.array(self.own_velocity, float), np.zeros(3)
+        if t > self.manoeuvre_time:
+            acceleration[1] = self.own_lateral_acceleration
+            velocity[1] += self.own_lateral_acceleration * (t - self.manoeuvre_time)
+        return velocity, acceleration
+
 
 ENCOUNTERS = {
     "head-on": Encounter("head-on", intruder_position=(3000.0, 0.0, -330.0)),
@@ -179,7 +187,13 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
         attitude_cam = ned_to_cam @ _rotation(0.0, 0.0, heading)
         image = sky.copy()
         target = _render_target(camera, p_cam, attitude_cam, supersample)
+        own_velocity, own_acceleration = encounter.own_motion(t)
         truth = {"frame": n, "t": t, "own_ned": own.tolist(), "intruder_ned": intruder.tolist(),
+                 "own_velocity_ned": own_velocity.tolist(),
+                 "intruder_velocity_ned": np.add(encounter.intruder_velocity, np.multiply(
+                     encounter.intruder_acceleration, t)).tolist(),
+                 "own_acceleration_ned": own_acceleration.tolist(),
+                 "own_attitude_deg": list(encounter.own_attitude),
                  "range_m": float(np.linalg.norm(relative)),
                  "direction_cam": (p_cam / np.linalg.norm(p_cam)).tolist(),
                  "subtended_rad": 2 * math.atan(WINGSPAN / (2 * np.linalg.norm(relative))),

@@ -100,3 +100,42 @@ def test_run_backends_not_built_yet_say_so(frame_folder, tmp_path):
     folder, _ = frame_folder
     result = lanner("run", folder, "--backend", "sim", "--out", tmp_path / "r.jsonl")
     assert result.returncode == 2 and "not built yet" in result.stderr
+
+
+def test_run_on_a_scene_folder_adds_the_threat(tmp_path):
+    from lanner.host.scene import Camera, write_scene
+    scene = write_scene(tmp_path / "scene", "crossing", Camera(512, 256, 60.0), frames=30, fps=1.2)
+    out = tmp_path / "threat.jsonl"
+    # The scene folder brings its camera, frame rate, own-ship data and horizon.
+    assert main(["run", str(scene), "--out", str(out)]) == 0
+    results = read_results(out)
+    assert len(results) == 30 and all("range_m" in r and "alert" in r for r in results)
+    tracked = [r for r in results if r["range_m"] is not None]
+    assert tracked and all(r["tcpa_s"] >= 0 and r["miss_m"] >= 0 for r in tracked)
+    assert results[-1]["alert"], "a collision course must end in an alert"
+    assert all(r["sky_rows"] < 256 for r in results)
+
+
+def test_run_without_hfov_says_there_is_no_threat(tmp_path, capsys):
+    frames, _ = moving_target(frames=3)
+    for n, frame in enumerate(frames):
+        cv2.imwrite(str(tmp_path / f"f{n:03d}.png"), frame)
+    assert main(["run", str(tmp_path), "--out", str(tmp_path / "r.jsonl")]) == 0
+    assert "no --hfov" in capsys.readouterr().err
+    assert "range_m" not in read_results(tmp_path / "r.jsonl")[0]
+
+
+@pytest.mark.parametrize("scene_json, truth, message", [
+    ("{", '{"own_acceleration_ned": [0, 0, 0]}\n', "not a scene description"),
+    ('{"camera": {"width": 64, "height": 32, "hfov": 60}, "fps": 5}', "{oops\n",
+     "line 1 is not own-ship data"),
+])
+def test_run_rejects_a_broken_scene_folder(tmp_path, scene_json, truth, message):
+    (tmp_path / "frames").mkdir()
+    cv2.imwrite(str(tmp_path / "frames" / "00000.png"), np.zeros((32, 64), np.uint8))
+    (tmp_path / "scene.json").write_text(scene_json)
+    (tmp_path / "truth.jsonl").write_text(truth)
+    result = subprocess.run([sys.executable, "-m", "lanner.host.cli", "run", str(tmp_path),
+                             "--out", str(tmp_path / "r.jsonl")], capture_output=True, text=True)
+    assert result.returncode == 1 and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr

@@ -18,6 +18,9 @@ def test_small_eval_writes_report_and_plots(tmp_path):
     assert {"rendered_detection_rate_wing_2px", "centroid_rms_px_at_1km"} <= set(goals)
     assert all(isinstance(goal["met"], bool) for goal in goals.values())
     assert (tmp_path / "detection_vs_range.png").stat().st_size > 0
+    assert (tmp_path / "threat_vs_time.png").stat().st_size > 0
+    threat = report["rendered"]["cases"]["crossing/clear"]["threat"]
+    assert threat["alert_expected"] and {"tracked_frames", "first_alert_tcpa_s"} <= set(threat)
     assert (tmp_path / "misses.png").stat().st_size > 0 or (tmp_path / "hits.png").stat().st_size > 0
 
 

@@ -1,0 +1,122 @@
+"""From result records to threat: SARSE filter per track and collision risk (``lanner run``).
+
+:class:`ThreatEstimator` follows the records of one camera: it starts a filter on a track's first
+reported detection, predicts every frame, fuses every detection, and drops the filter when the
+track is lost. Own-ship data (INS: acceleration and attitude per frame) comes from a scenario's
+``truth.jsonl`` when there is one; otherwise the own aircraft flies straight and level.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..golden.risk import AlertRule, assess
+from ..golden.sarse import EKF, UKF, CameraModel, Prior
+from .frames import InputError
+
+__all__ = ["ThreatEstimator", "Scenario", "find_scenario", "read_ownship", "FILTERS"]
+
+FILTERS = {"ekf": EKF, "ukf": UKF}
+THREAT_FIELDS = ("range_m", "range_std_m", "wingspan_m", "tcpa_s", "tcpa_std_s", "miss_m",
+                 "miss_std_m", "alert", "track_age_s")
+LEVEL = {"acceleration": (0.0, 0.0, 0.0), "velocity": (0.0, 0.0, 0.0),
+         "attitude": (0.0, 0.0, 0.0), "horizon": None}
+
+
+class Scenario:
+    """What a ``lanner scene`` folder tells beyond its frames: camera, frame rate, own ship."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        try:
+            meta = json.loads((self.folder / "scene.json").read_text())
+            camera = meta["camera"]
+            self.camera = CameraModel(camera["width"], camera["height"], camera["hfov"],
+                                      camera.get("mount", "ned"))
+            self.fps = float(meta["fps"])
+        except OSError as error:
+            raise InputError(f"{self.folder / 'scene.json'}: cannot read ({error.strerror})") from None
+        except (ValueError, KeyError, TypeError) as error:
+            raise InputError(f"{self.folder / 'scene.json'}: not a scene description ({error})") \
+                from None
+        self.ownship = read_ownship(self.folder / "truth.jsonl")
+
+
+def find_scenario(path):
+    """The scene folder of an input (the folder itself or its frames/ subfolder), or None."""
+    path = Path(path)
+    for folder in (path, path.parent):
+        if (folder / "scene.json").is_file() and (folder / "truth.jsonl").is_file():
+            return Scenario(folder)
+    return None
+
+
+def read_ownship(path):
+    """Per-frame own-ship data from a ``lanner scene`` truth JSONL: list of dicts with
+    ``acceleration`` and ``velocity`` (NED), ``attitude`` (roll, pitch, yaw in radians) and the
+    ``horizon`` image row the host derives from them."""
+    frames, n = [], 0
+    try:
+        with open(path) as file:
+            for n, line in enumerate(file):
+                row = json.loads(line)
+                frames.append({"acceleration": tuple(row["own_acceleration_ned"]),
+                               "velocity": tuple(row["own_velocity_ned"]),
+                               "attitude": tuple(np.radians(row.get("own_attitude_deg", (0, 0, 0)))),
+                               "horizon": row.get("horizon_row")})
+    except OSError as error:
+        raise InputError(f"{path}: cannot read own-ship data ({error.strerror})") from None
+    except (ValueError, KeyError, TypeError) as error:
+        raise InputError(f"{path}: line {n + 1} is not own-ship data ({error})") from None
+    return frames
+
+
+class ThreatEstimator:
+    """Adds ``range_m``, ``tcpa_s``, ``miss_m``, ``alert`` (and more) to each result record.
+
+    Parameters
+    ----------
+    camera : CameraModel
+    fps : float
+        Frame rate: the time step between records.
+    kind : str
+        ``"ukf"`` or ``"ekf"``.
+    prior : Prior
+    rule : AlertRule
+    """
+
+    def __init__(self, camera, fps, kind="ukf", prior=Prior(), rule=AlertRule()):
+        if not fps or fps <= 0:
+            raise ValueError(f"fps must be positive, not {fps}")
+        if kind not in FILTERS:
+            raise ValueError(f"kind must be one of {', '.join(FILTERS)}, not {kind!r}")
+        self.camera, self.dt, self.kind, self.prior, self.rule = camera, 1 / fps, kind, prior, rule
+        self.filter = None
+        self.track_age = 0
+
+    def step(self, record, ownship=LEVEL):
+        """The threat fields for one record (JSON form); ``None`` values while there is no track."""
+        cam_from_ned = self.camera.cam_from_ned(ownship["attitude"])
+        if record["status"] in ("acquiring", "lost"):
+            self.filter = None
+        elif self.filter is not None:
+            self.filter.predict(self.dt, ownship["acceleration"])
+            self.track_age += 1
+        if record["detected"]:
+            if self.filter is None:
+                self.filter = FILTERS[self.kind](self.camera, self.prior)
+                self.filter.initialise(record["x"], record["y"], record["wing_px"], cam_from_ned,
+                                       ownship["velocity"])
+                self.track_age = 0
+            else:
+                self.filter.update(record["x"], record["y"], record["wing_px"], cam_from_ned)
+        if self.filter is None:
+            return dict.fromkeys(THREAT_FIELDS, None) | {"alert": False}
+        est = self.filter.estimate
+        risk = assess(est.x, est.P, self.rule)
+        return {"range_m": risk.range_m, "range_std_m": float(np.sqrt(np.trace(est.P[:3, :3]))),
+                "wingspan_m": est.wingspan_m, "tcpa_s": risk.tcpa_s, "tcpa_std_s": risk.tcpa_std_s,
+                "miss_m": risk.miss_m, "miss_std_m": risk.miss_std_m, "alert": risk.alert,
+                "track_age_s": self.track_age * self.dt}
+
