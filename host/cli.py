@@ -18,19 +18,22 @@ def _demo(args):
 
 
 def _run(args):
+    import collections
     import json
 
-    from ..golden.system import System
     from ..golden.sarse import CameraModel
     from .annotate import VideoAnnotator
     from .estimate import LEVEL, ThreatEstimator, find_scenario
     from .frames import InputError, open_frames
+    from .session import ProtocolError, Session
+    from .transport import TransportError, open_transport
 
-    if args.backend != "golden":
-        print(f"lanner run: error: the {args.backend} backend is not built yet; use --backend golden",
-              file=sys.stderr)
+    video, count = None, 0
+    try:
+        transport = open_transport(args.backend)
+    except TransportError as error:
+        print(f"lanner run: error: {error}", file=sys.stderr)
         return 2
-    video = None
     try:
         scenario = find_scenario(args.input)
         frames_path = Path(args.input)
@@ -40,32 +43,51 @@ def _run(args):
         hfov = args.hfov if args.hfov is not None else (scenario.camera.hfov if scenario else None)
         if hfov is None:
             print("lanner run: no --hfov: no bearing, range or collision risk", file=sys.stderr)
-        system, threat = System(), None
+        ownship = scenario.ownship if scenario else []
+        # Frames go out through the protocol while their records come back a few frames later.
+        sent = collections.deque()
+
+        def frames():
+            for frame in source:
+                sent.append(frame)
+                yield frame
+
+        def horizons():
+            for n in range(len(ownship)):
+                yield ownship[n]["horizon"]
+            while True:
+                yield None
+
+        session, threat = Session(transport), None
+        session.configure()
         video = VideoAnnotator(args.video, source.fps) if args.video else None
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with open(args.out, "w") as out:
-            for n, frame in enumerate(source):
-                ownship = scenario.ownship[n] if scenario and n < len(scenario.ownship) else LEVEL
-                record = system.step(frame, ownship["horizon"]).as_json()
+            for n, result in enumerate(session.run(frames(), horizons())):
+                frame = sent.popleft()
+                own = ownship[n] if n < len(ownship) else LEVEL
+                record = result.as_json()
                 if hfov is not None:
                     record["bearing_deg"] = _bearing(record, frame.shape[1], hfov)
                     if threat is None:
                         camera = CameraModel(frame.shape[1], frame.shape[0], hfov)
                         threat = ThreatEstimator(camera, source.fps or 10.0, args.filter)
-                    record.update(threat.step(record, ownship))
+                    record.update(threat.step(record, own))
                 out.write(json.dumps(record) + "\n")
                 if video:
                     video.add(frame, record)
-                _progress(n + 1, source.count)
-    except InputError as error:
+                count = n + 1
+                _progress(count, source.count)
+    except (InputError, ProtocolError, TransportError) as error:
         _progress_end()
         print(f"lanner run: error: {error}", file=sys.stderr)
         return 1
     finally:
+        transport.close()
         if video:
             video.close()
     _progress_end()
-    print(f"lanner run: {system.frame} frames, results in {args.out}"
+    print(f"lanner run: {count} frames, results in {args.out}"
           + (f", annotated video {args.video}" if args.video else ""), file=sys.stderr)
     return 0
 

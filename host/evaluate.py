@@ -129,7 +129,14 @@ def _threat_summary(frames):
         def relative(key):
             return [f["estimate"][key] / f[key] - 1 for f in tracked if f[key] > 1]
         range_errors, tcpa_errors = relative("range_m"), relative("tcpa_s")
+
+        def tcpa_error_after(seconds):
+            later = [f for f in tracked if f["t"] >= tracked[0]["t"] + seconds and f["tcpa_s"] > 1]
+            return later[0]["estimate"]["tcpa_s"] / later[0]["tcpa_s"] - 1 if later else None
+
         summary.update({
+            "tcpa_error_rel_5s_after_start": tcpa_error_after(5.0),
+            "tcpa_error_rel_10s_after_start": tcpa_error_after(10.0),
             "track_start_s": tracked[0]["t"],
             "range_error_rel_median": float(np.median(np.abs(range_errors))),
             "range_error_rel_last": range_errors[-1] if range_errors else None,
@@ -248,7 +255,8 @@ def targets(rendered_frames, halmstad=None):
 
     Goals: >= 95 % of frames detected for wingspans >= 2 px in clear, low and medium clouds at
     <= 1 false alarm per 1000 frames; centroid RMS <= 0.15 px at 1 km (hits at 750-1250 m);
-    >= 90 % of labelled real frames at <= 0.01 false alarms per frame; tracking in high clouds.
+    >= 90 % of labelled real frames at <= 0.01 false alarms per frame; tracking in high clouds;
+    and from the estimation issue, time to closest approach within 10 % 5 s after track start.
     """
     def goal(value, limit, at_most):
         met = value is not None and (value <= limit if at_most else value >= limit)
@@ -270,6 +278,16 @@ def targets(rendered_frames, halmstad=None):
         "rendered_high_clouds_detection_rate": goal(
             sum(f["hit"] for f in high) / len(high) if high else None, 0.95, False),
     }
+    threats = [f for f in rendered_frames if f["threat"]["estimate"]["range_m"] is not None]
+    cases = {(f["encounter"], f["clouds"]) for f in threats}
+    if cases:
+        summaries = [_threat_summary([f for f in rendered_frames
+                                      if (f["encounter"], f["clouds"]) == case]) for case in cases]
+        errors = [abs(s["tcpa_error_rel_5s_after_start"]) for s in summaries
+                  if s["tcpa_error_rel_5s_after_start"] is not None]
+        # The estimation issue: t_cpa within 10 % within 5 s of track start, on every case.
+        result["tcpa_error_rel_5s_after_track_start_worst"] = goal(
+            max(errors) if errors else None, 0.10, True)
     if halmstad is not None:
         result["real_detection_rate"] = goal(halmstad["overall"]["detection_rate"], 0.9, False)
         result["real_false_alarms_per_frame"] = goal(

@@ -1,0 +1,104 @@
+"""The host side of the frame protocol: configure, stream frames, collect their records.
+
+:class:`Session` speaks :mod:`lanner.golden.protocol` over any
+:class:`~lanner.host.transport.Transport`, numbers its packets, keeps a few frames in flight and
+checks every record (magic, length, CRC, sequence number). An error record about one of its
+packets, a corrupt record or a silent device is a :class:`ProtocolError` with one line to show.
+"""
+
+import struct
+
+from ..golden.protocol import (RECORD_HEADER, Error, RecordType, config_packet, crc16,
+                               decode_record, frame_packet, reset_packet)
+from ..golden.system import Config
+
+__all__ = ["Session", "ProtocolError"]
+
+_ERROR = struct.Struct("<BI")
+
+
+class ProtocolError(Exception):
+    """The device rejected a packet, or its records cannot be trusted."""
+
+
+class Session:
+    """Frames to records through a transport.
+
+    Parameters
+    ----------
+    transport : Transport
+    timeout : float
+        Seconds to wait for a record before giving up.
+    in_flight : int
+        Frames sent before the first of them must be answered (keeps the device busy).
+    """
+
+    def __init__(self, transport, timeout=10.0, in_flight=2):
+        if in_flight < 1:
+            raise ValueError(f"in_flight must be a positive integer, not {in_flight}")
+        self.transport, self.timeout, self.in_flight = transport, timeout, in_flight
+        self.seq = 0
+        self.received = bytearray()
+        self.skipped_errors = []        # device errors not about our packets (e.g. resync)
+
+    def _send(self, make):
+        seq = self.seq
+        self.seq = (self.seq + 1) & 0xFFFF
+        self.transport.write(make(seq))
+        return seq
+
+    def _next_record(self):
+        """(RecordType, seq, payload) of the next record, reading as needed."""
+        while True:
+            if len(self.received) >= RECORD_HEADER.size:
+                kind, seq, length = RECORD_HEADER.unpack_from(self.received)
+                total = RECORD_HEADER.size + length + 2
+                if len(self.received) >= total:
+                    body = bytes(self.received[:total - 2])
+                    (crc,) = struct.unpack_from("<H", self.received, total - 2)
+                    del self.received[:total]
+                    try:
+                        kind = RecordType(kind)
+                    except ValueError:
+                        raise ProtocolError(f"device sent an unknown record {kind!r}") from None
+                    if crc16(body) != crc:
+                        raise ProtocolError(f"record for packet {seq} failed its CRC")
+                    return kind, seq, body[RECORD_HEADER.size:]
+            data = self.transport.read(self.timeout)
+            if not data:
+                raise ProtocolError(f"no record from the device within {self.timeout:g} s")
+            self.received += data
+
+    def _await(self, seq, expected):
+        while True:
+            kind, got, payload = self._next_record()
+            if kind == RecordType.ERROR:
+                code, detail = _ERROR.unpack(payload)
+                if got == seq:
+                    raise ProtocolError(f"device rejected packet {seq}: {Error(code).name.lower()}"
+                                        f" (detail {detail})")
+                self.skipped_errors.append((Error(code), got, detail))
+                continue
+            if got != seq or kind != expected:
+                raise ProtocolError(f"expected a {expected.name.lower()} for packet {seq}, "
+                                    f"got a {kind.name.lower()} for packet {got}")
+            return payload
+
+    def configure(self, config=Config()):
+        """Send a configuration (restarts the device's system) and wait for its ACK."""
+        self._await(self._send(lambda seq: config_packet(config, seq)), RecordType.ACK)
+
+    def reset(self):
+        self._await(self._send(reset_packet), RecordType.ACK)
+
+    def run(self, frames, horizons=None):
+        """Yield the :class:`~lanner.golden.system.Record` of each frame, in order."""
+        horizons = iter(horizons) if horizons is not None else None
+        waiting = []
+        for frame in frames:
+            horizon = next(horizons) if horizons is not None else None
+            waiting.append(self._send(lambda seq: frame_packet(frame, seq, horizon)))
+            if len(waiting) >= self.in_flight:
+                yield decode_record(self._await(waiting.pop(0), RecordType.RESULT))
+        for seq in waiting:
+            yield decode_record(self._await(seq, RecordType.RESULT))
