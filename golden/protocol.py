@@ -83,6 +83,13 @@ CONFIG = struct.Struct("<BhBBhBBBHBBBBIIIIIB")     # the fields of Config, in or
 def encode_config(config):
     """The configuration payload."""
     k = config.kalman
+    try:
+        return _pack_config(config, k)
+    except struct.error as error:
+        raise ValueError(f"configuration does not fit the protocol's fields: {error}") from None
+
+
+def _pack_config(config, k):
     return CONFIG.pack(config.k_g, config.c_g, config.polarity, config.k_r, config.c_r,
                        config.margin, config.max_passes, config.blob_max, config.blob_min,
                        config.sky_margin, config.sky_density, config.confirm_n, config.confirm_m,

@@ -1,9 +1,12 @@
-"""``lanner demo``: the bundled real frame through the golden and the simulated gateware threshold.
+"""``lanner demo``: gateware against golden on a real frame, then a rendered encounter to threat.
 
-Until the whole per-frame system exists, the demo runs the first operator of the detector on a
-real 640×512 sky frame with an aircraft: the golden adaptive threshold in NumPy and the gateware
-kernel compiled by Verilator, streamed through cocotb under backpressure. It checks that both
-agree bit for bit and reports the blob that the threshold found on the aircraft.
+1. The first operator of the detector on the bundled real 640×512 sky frame with an aircraft:
+   the golden adaptive threshold in NumPy and the gateware kernel compiled by Verilator, streamed
+   through cocotb under backpressure. Both must agree bit for bit.
+2. A built-in head-on encounter (rendered, clear sky) through the golden device over the frame
+   protocol and the SARSE estimator: the track, range, time to closest approach and the alert,
+   an annotated video and a plot. (Running it through the simulated gateware top, and checking
+   the two agree, comes with the gateware top.)
 """
 
 import json
@@ -116,6 +119,100 @@ def run_demo(out_dir, log=print):
             f"{blob.width} px wide, inside the labelled aircraft box "
             f"({blobs} blobs in the frame, most of them ground clutter below the horizon)")
     _montage(bgr, got, blob, out_dir / "threshold.png")
+    summary["encounter"] = _encounter(out_dir, log)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    log(f"wrote {out_dir / 'threshold.png'} and {out_dir / 'summary.json'}")
+    log(f"wrote {out_dir / 'threshold.png'}, {out_dir / 'encounter.mp4'}, "
+        f"{out_dir / 'threat.png'} and {out_dir / 'summary.json'}")
     return summary
+
+
+#: The demo encounter: head-on, 30 m above, closing at 100 m/s from 3 km; 5 frames/s for 27 s.
+ENCOUNTER, FPS, FRAMES = "head-on", 5.0, 135
+
+
+def _encounter(out_dir, log):
+    """Render the encounter, run it through the golden device and the estimator; the summary."""
+    from ..golden.risk import closest_approach
+    from ..golden.sarse import CameraModel
+    from .annotate import VideoAnnotator
+    from .estimate import ThreatEstimator
+    from .scene import ENCOUNTERS, Camera, render_sequence
+    from .session import Session
+    from .transport import GoldenTransport
+
+    camera = Camera()
+    log(f"encounter: {ENCOUNTER}, {camera.width}x{camera.height} at {camera.hfov:g} deg, "
+        f"{FRAMES} frames at {FPS:g} frames/s, clear sky; golden device over the frame protocol")
+    rendered = list(render_sequence(ENCOUNTERS[ENCOUNTER], camera, FRAMES, FPS, "clear", seed=0))
+    session = Session(GoldenTransport(max_width=camera.width, max_height=camera.height))
+    session.configure()
+    threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), FPS)
+    video = VideoAnnotator(out_dir / "encounter.mp4", FPS)
+    track, first, alert = [], None, None
+    try:
+        results = session.run((image for image, _ in rendered),
+                              (truth["horizon_row"] for _, truth in rendered))
+        for (image, truth), result in zip(rendered, results):
+            record = result.as_json()
+            record.update(threat.step(record, {
+                "acceleration": truth["own_acceleration_ned"],
+                "velocity": truth["own_velocity_ned"], "attitude": (0.0, 0.0, 0.0)}))
+            video.add(image, record)
+            tcpa_true, _ = closest_approach(
+                np.subtract(truth["intruder_ned"], truth["own_ned"]),
+                np.subtract(truth["intruder_velocity_ned"], truth["own_velocity_ned"]))
+            row = {"t": round(truth["t"], 2), "status": record["status"],
+                   "detected": record["detected"], "range_true_m": round(truth["range_m"], 1),
+                   "tcpa_true_s": round(tcpa_true, 2)}
+            if record["range_m"] is not None:
+                row.update(range_m=round(record["range_m"], 1), tcpa_s=round(record["tcpa_s"], 2),
+                           miss_m=round(record["miss_m"], 1), alert=record["alert"])
+            if record["detected"] and first is None:
+                first = row
+            if record["alert"] and alert is None:
+                alert = row
+            track.append(row)
+    finally:
+        video.close()
+    for row in track[::int(2 * FPS)]:
+        estimate = (f"range {row['range_m']:6.0f} m (true {row['range_true_m']:6.0f}), t_cpa "
+                    f"{row['tcpa_s']:5.1f} s (true {row['tcpa_true_s']:4.1f}), miss "
+                    f"{row['miss_m']:4.0f} m{'  ALERT' if row['alert'] else ''}"
+                    if "range_m" in row else f"true range {row['range_true_m']:6.0f} m")
+        log(f"  t={row['t']:5.1f} s  {row['status']:<9}  {estimate}")
+    if first is None:
+        log("encounter: the intruder was never detected")
+    else:
+        log(f"encounter: first reported detection at {first['range_true_m']:.0f} m "
+            f"({first['tcpa_true_s']:.1f} s before closest approach)"
+            + (f"; alert at {alert['range_true_m']:.0f} m, {alert['tcpa_true_s']:.1f} s before "
+               f"closest approach" if alert else "; no alert"))
+    _plot_track(track, out_dir / "threat.png")
+    return {"name": ENCOUNTER, "frames": FRAMES, "fps": FPS, "first_detection": first,
+            "first_alert": alert, "track": track}
+
+
+def _plot_track(track, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (range_axes, tcpa_axes) = plt.subplots(1, 2, figsize=(11, 4))
+    t = [row["t"] for row in track]
+    range_axes.plot(t, [row["range_true_m"] for row in track], label="true")
+    tcpa_axes.plot(t, [row["tcpa_true_s"] for row in track], label="true")
+    estimated = [row for row in track if "range_m" in row]
+    range_axes.plot([r["t"] for r in estimated], [r["range_m"] for r in estimated], ".",
+                    label="estimated")
+    tcpa_axes.plot([r["t"] for r in estimated], [r["tcpa_s"] for r in estimated], ".",
+                   label="estimated")
+    alerts = [r["t"] for r in estimated if r["alert"]]
+    if alerts:
+        tcpa_axes.axvline(alerts[0], color="red", linestyle=":", label="first alert")
+    range_axes.set(xlabel="time (s)", ylabel="range (m)")
+    tcpa_axes.set(xlabel="time (s)", ylabel="time to closest approach (s)", ylim=(0, 60))
+    range_axes.legend()
+    tcpa_axes.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)

@@ -16,6 +16,13 @@ def test_demo_runs_and_agrees(tmp_path, capsys):
     target = summary["target"]
     assert target is not None and 399 <= target["x"] <= 465 and 338 <= target["y"] <= 374
     assert (tmp_path / "threshold.png").stat().st_size > 0
+    # The rendered head-on encounter: detected, tracked, and alerted before closest approach.
+    encounter = summary["encounter"]
+    assert encounter["first_detection"] is not None and encounter["first_alert"] is not None
+    assert encounter["first_alert"]["tcpa_true_s"] > 5
+    assert "alert at" in out
+    for name in ("encounter.mp4", "threat.png"):
+        assert (tmp_path / name).stat().st_size > 0
 
 
 def test_unknown_command_is_a_one_line_error():
