@@ -151,6 +151,21 @@ def _eval(args):
     return 0
 
 
+def _bench(args):
+    import json
+
+    from .bench import run_bench
+
+    figures = run_bench(minimum_s=args.seconds)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            if isinstance(value, float):
+                print(f"{key:>24}: {value:.3f}")
+    return 0
+
+
 def _shared_data():
     """The project's shared real data, when this is a checkout beside it."""
     candidate = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
@@ -222,6 +237,11 @@ def main(argv=None):
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--out", type=Path, default=Path("lanner-out/eval"))
     evaluate.set_defaults(handler=_eval)
+    bench = commands.add_parser("bench", help="speed of each backend on 2200x1100 frames")
+    bench.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    bench.add_argument("--seconds", type=float, default=3.0,
+                       help="least time per figure (default: %(default)s)")
+    bench.set_defaults(handler=_bench)
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
     resources.add_argument("--max-width", type=int, default=2304, help="frame width (default: %(default)s)")

@@ -30,3 +30,24 @@ def test_unknown_command_is_a_one_line_error():
                             capture_output=True, text=True)
     assert result.returncode == 2
     assert "invalid choice: 'fly'" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_bench_prints_one_json_object(capsys):
+    assert main(["bench", "--json", "--seconds", "0.1"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["frame"] == {"width": 2200, "height": 1100}
+    assert figures["golden_frames_per_s"] > 0 and figures["opencv_frames_per_s"] > 0
+    assert figures["sim_mpix_per_s"] is None and "sim_mpix_per_s" in figures["not_measured"]
+
+
+def test_paper_pipeline_baseline_finds_a_lone_target():
+    import numpy as np
+    from lanner.host.baseline import PaperPipeline
+    from synthetic import moving_target
+    frames, truth = moving_target(frames=4)
+    pipeline = PaperPipeline()
+    found = [pipeline.step(f) for f in frames]
+    assert found[0] is None
+    for (x, y, wing), (tx, ty) in zip(found[1:], truth[1:]):
+        assert abs(x - tx) < 1.5 and abs(y - ty) < 1.5 and 9 <= wing <= 15
+    assert np.isfinite(found[-1]).all()
