@@ -4,6 +4,7 @@ A failing run is repeated with tracing on, so that every reported mismatch leave
 (``dump.vcd`` in the run's folder) next to its message.
 """
 
+import fcntl
 import json
 import subprocess
 from dataclasses import dataclass
@@ -37,13 +38,18 @@ def build(component, name, build_dir):
 
     use_project_tools()
     build_dir = Path(build_dir).resolve()
-    source = export_verilog(component, name, build_dir / f"{name}.v")
-    runner = get_runner("verilator")
-    runner.build(
-        sources=[source], hdl_toplevel=name, build_dir=build_dir, waves=True,
-        build_args=["-Wno-fatal", *_WIDTH_WARNINGS, "-O2"],
-        log_file=build_dir / "build.log",
-    )
+    build_dir.mkdir(parents=True, exist_ok=True)
+    # pytest-xdist workers may build the same kernel at once; two makes in one folder corrupt
+    # each other's precompiled headers.
+    with open(build_dir / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        source = export_verilog(component, name, build_dir / f"{name}.v")
+        runner = get_runner("verilator")
+        runner.build(
+            sources=[source], hdl_toplevel=name, build_dir=build_dir, waves=True,
+            build_args=["-Wno-fatal", *_WIDTH_WARNINGS, "-O2"],
+            log_file=build_dir / "build.log",
+        )
     return VerilatorBuild(name, source, build_dir)
 
 
