@@ -16,6 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..golden.sarse import rotation
+
 __all__ = ["Camera", "Encounter", "ENCOUNTERS", "CLOUDS", "render_sequence", "write_scene",
            "WINGSPAN"]
 
@@ -98,15 +100,6 @@ ENCOUNTERS = {
 }
 
 
-def _rotation(roll, pitch, yaw):
-    """Body-to-NED rotation matrix from Euler angles (radians, ZYX)."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
-    return np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
-                     [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
-                     [-sp, sr * cp, cr * cp]])
-
-
 def _sky(camera, clouds, rng, horizon_row):
     """Gray sky (float, 0-255) with a gradient towards the horizon and fractal clouds."""
     rows = np.arange(camera.height)[:, None]
@@ -170,7 +163,7 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
         raise ValueError(f"clouds must be one of {', '.join(CLOUDS)}, not {clouds!r}")
     rng = np.random.default_rng(seed)
     roll, pitch, yaw = (math.radians(a) for a in encounter.own_attitude)
-    body_to_ned = _rotation(roll, pitch, yaw)
+    body_to_ned = rotation(roll, pitch, yaw)
     ned_to_cam = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1]], float)   # camera looks north
     if camera.mount == "body":
         ned_to_cam = body_to_ned.T
@@ -184,7 +177,7 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
         own, intruder, heading = encounter.state(t)
         relative = intruder - own
         p_cam = ned_to_cam @ relative
-        attitude_cam = ned_to_cam @ _rotation(0.0, 0.0, heading)
+        attitude_cam = ned_to_cam @ rotation(0.0, 0.0, heading)
         image = sky.copy()
         target = _render_target(camera, p_cam, attitude_cam, supersample)
         own_velocity, own_acceleration = encounter.own_motion(t)
