@@ -18,6 +18,12 @@ from .frames import InputError
 __all__ = ["ThreatEstimator", "Scenario", "find_scenario", "read_ownship", "FILTERS"]
 
 FILTERS = {"ekf": EKF, "ukf": UKF}
+#: The detector's measurement noise, as measured on renders (docs/sarse.md): centroid errors of
+#: about a pixel, wingspans off by up to two (thin wings fade at range, the sky limit cuts).
+DETECTOR = Prior(pixel_std=1.0, wing_px_std=2.0)
+#: Measurements rejected in a row before the filter starts again from the current one: a filter
+#: that started from a bad first wingspan would otherwise gate out every good measurement.
+REJECTS_TO_RESTART = 3
 THREAT_FIELDS = ("range_m", "range_std_m", "wingspan_m", "tcpa_s", "tcpa_std_s", "miss_m",
                  "miss_std_m", "alert", "track_age_s")
 LEVEL = {"acceleration": (0.0, 0.0, 0.0), "velocity": (0.0, 0.0, 0.0),
@@ -86,7 +92,7 @@ class ThreatEstimator:
     rule : AlertRule
     """
 
-    def __init__(self, camera, fps, kind="ukf", prior=Prior(), rule=AlertRule()):
+    def __init__(self, camera, fps, kind="ukf", prior=DETECTOR, rule=AlertRule()):
         if not fps or fps <= 0:
             raise ValueError(f"fps must be positive, not {fps}")
         if kind not in FILTERS:
@@ -94,6 +100,7 @@ class ThreatEstimator:
         self.camera, self.dt, self.kind, self.prior, self.rule = camera, 1 / fps, kind, prior, rule
         self.filter = None
         self.track_age = 0
+        self.rejected = 0
 
     def step(self, record, ownship=LEVEL):
         """The threat fields for one record (JSON form); ``None`` values while there is no track."""
@@ -104,13 +111,15 @@ class ThreatEstimator:
             self.filter.predict(self.dt, ownship["acceleration"])
             self.track_age += 1
         if record["detected"]:
-            if self.filter is None:
+            if self.filter is not None:
+                accepted = self.filter.update(record["x"], record["y"], record["wing_px"],
+                                              cam_from_ned).accepted
+                self.rejected = 0 if accepted else self.rejected + 1
+            if self.filter is None or self.rejected >= REJECTS_TO_RESTART:
                 self.filter = FILTERS[self.kind](self.camera, self.prior)
                 self.filter.initialise(record["x"], record["y"], record["wing_px"], cam_from_ned,
                                        ownship["velocity"])
-                self.track_age = 0
-            else:
-                self.filter.update(record["x"], record["y"], record["wing_px"], cam_from_ned)
+                self.track_age = self.rejected = 0
         if self.filter is None:
             return dict.fromkeys(THREAT_FIELDS, None) | {"alert": False}
         est = self.filter.estimate

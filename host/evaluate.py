@@ -120,7 +120,8 @@ def _threat_summary(frames):
     """Range, wingspan, CPA errors and alert timing of one encounter's estimates."""
     tracked = [f["threat"] for f in frames if f["threat"]["estimate"]["range_m"] is not None]
     last = frames[-1]["threat"]
-    expected = min(f["threat"]["miss_m"] for f in frames) < AlertRule().miss_m
+    # The miss distance of the trajectory as flown (the last frame's straight-line CPA).
+    expected = last["miss_m"] < AlertRule().miss_m
     alerts = [f["threat"] for f in frames if f["threat"]["estimate"]["alert"]]
     summary = {"tracked_frames": len(tracked), "alert_expected": expected,
                "first_alert_tcpa_s": alerts[0]["tcpa_s"] if alerts else None,

@@ -139,3 +139,23 @@ def test_alert_timing_on_encounters(kind):
     late = [assess(est.x, est.P).alert for t, est, _ in
             track(kind, measurements("head-on-manoeuvre", seed=4)) if t > 20]
     assert not any(late)
+
+
+def test_estimator_restarts_when_every_measurement_is_gated_out():
+    """A track whose measurements all jump (an unmodelled intruder manoeuvre, a bad start) is
+    started again from them after a few rejections instead of coasting away from them."""
+    from lanner.host.estimate import REJECTS_TO_RESTART, ThreatEstimator
+    frames = measurements("head-on", start=12.0, seconds=6.0, seed=5)
+    estimator, restarted_at = ThreatEstimator(CAMERA, fps=10.0, prior=Prior()), None
+    for n, (t, (u, v, w), v_own, a_own, truth) in enumerate(frames):
+        jump = 40.0 if n >= 30 else 0.0
+        record = {"status": "tracking", "detected": True, "x": u + jump, "y": v, "wing_px": w}
+        estimator.step(record, {"acceleration": a_own, "velocity": v_own,
+                                "attitude": (0.0, 0.0, 0.0)})
+        if n == 30 + REJECTS_TO_RESTART - 1:
+            restarted_at = estimator.track_age
+    predicted_u, _ = CAMERA.project(estimator.filter.estimate.x[:3], np.eye(3))
+    assert restarted_at == 0 and abs(predicted_u - (u + 40.0)) < 3
+    lost = estimator.step({"status": "lost", "detected": False}, {
+        "acceleration": (0, 0, 0), "velocity": (0, 0, 0), "attitude": (0, 0, 0)})
+    assert lost["range_m"] is None and lost["alert"] is False
