@@ -135,7 +135,7 @@ def _encounter(out_dir, log):
     from ..golden.risk import closest_approach
     from ..golden.sarse import CameraModel
     from .annotate import VideoAnnotator
-    from .estimate import ThreatEstimator
+    from .estimate import ThreatEstimator, ownship_of
     from .scene import ENCOUNTERS, Camera, render_sequence
     from .session import Session
     from .transport import GoldenTransport
@@ -154,9 +154,7 @@ def _encounter(out_dir, log):
                               (truth["horizon_row"] for _, truth in rendered))
         for (image, truth), result in zip(rendered, results):
             record = result.as_json()
-            record.update(threat.step(record, {
-                "acceleration": truth["own_acceleration_ned"],
-                "velocity": truth["own_velocity_ned"], "attitude": (0.0, 0.0, 0.0)}))
+            record.update(threat.step(record, ownship_of(truth)))
             video.add(image, record)
             tcpa_true, _ = closest_approach(
                 np.subtract(truth["intruder_ned"], truth["own_ned"]),

@@ -15,7 +15,7 @@ from ..golden.risk import AlertRule, assess
 from ..golden.sarse import EKF, UKF, CameraModel, Prior
 from .frames import InputError
 
-__all__ = ["ThreatEstimator", "Scenario", "find_scenario", "read_ownship", "FILTERS"]
+__all__ = ["ThreatEstimator", "Scenario", "find_scenario", "read_ownship", "ownship_of", "FILTERS"]
 
 FILTERS = {"ekf": EKF, "ukf": UKF}
 #: The detector's measurement noise, as measured on renders (docs/sarse.md): centroid errors of
@@ -58,6 +58,14 @@ def find_scenario(path):
     return None
 
 
+def ownship_of(truth):
+    """The own-ship data of one ``truth.jsonl`` row, as the INS reports it."""
+    return {"acceleration": tuple(truth["own_acceleration_ned"]),
+            "velocity": tuple(truth["own_velocity_ned"]),
+            "attitude": tuple(np.radians(truth.get("own_attitude_deg", (0, 0, 0)))),
+            "horizon": truth.get("horizon_row")}
+
+
 def read_ownship(path):
     """Per-frame own-ship data from a ``lanner scene`` truth JSONL: list of dicts with
     ``acceleration`` and ``velocity`` (NED), ``attitude`` (roll, pitch, yaw in radians) and the
@@ -66,11 +74,7 @@ def read_ownship(path):
     try:
         with open(path) as file:
             for n, line in enumerate(file):
-                row = json.loads(line)
-                frames.append({"acceleration": tuple(row["own_acceleration_ned"]),
-                               "velocity": tuple(row["own_velocity_ned"]),
-                               "attitude": tuple(np.radians(row.get("own_attitude_deg", (0, 0, 0)))),
-                               "horizon": row.get("horizon_row")})
+                frames.append(ownship_of(json.loads(line)))
     except OSError as error:
         raise InputError(f"{path}: cannot read own-ship data ({error.strerror})") from None
     except (ValueError, KeyError, TypeError) as error:

@@ -21,7 +21,7 @@ import numpy as np
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
-from .estimate import ThreatEstimator
+from .estimate import ThreatEstimator, ownship_of
 from .scene import ENCOUNTERS, WINGSPAN, Camera, render_sequence
 
 __all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
@@ -91,9 +91,7 @@ def evaluate_rendered(suite="small", seed=0):
                     ENCOUNTERS[name], camera, frames=count, fps=fps, clouds=level, seed=seed)):
                 # The horizon row and the own ship's motion stand for what the INS reports.
                 record = system.step(image, truth["horizon_row"]).as_json()
-                estimate = threat.step(record, {
-                    "acceleration": truth["own_acceleration_ned"],
-                    "velocity": truth["own_velocity_ned"], "attitude": (0.0, 0.0, 0.0)})
+                estimate = threat.step(record, ownship_of(truth))
                 frame = _score_rendered(record, truth, name, level)
                 frame["threat"] = _score_threat(estimate, truth)
                 if truth["visible"]:
