@@ -19,7 +19,7 @@ from .threshold import Polarity
 __all__ = ["MAGIC", "END", "HEADER", "TRAILER", "PacketType", "PixelFormat", "RecordType",
            "Error", "NO_HORIZON", "crc16", "packet", "config_packet", "frame_packet",
            "reset_packet", "encode_config", "decode_config", "encode_record", "decode_record",
-           "record", "parse_record_header", "RECORD_HEADER", "CONFIG", "RESULT"]
+           "record", "RECORD_HEADER", "ERROR_PAYLOAD", "CONFIG", "RESULT"]
 
 MAGIC = b"LNR\x01"          # starts every host → device packet (protocol version 1)
 END = b"LNRE"               # starts every trailer
@@ -29,6 +29,7 @@ NO_HORIZON = -32768         # header horizon field: no attitude data, the sky li
 HEADER = struct.Struct("<4sBBHHHhIH")
 TRAILER = struct.Struct("<4sH")             # END, CRC-16 of the payload
 RECORD_HEADER = struct.Struct("<4sHH")      # record magic, seq, payload length; then payload, CRC
+ERROR_PAYLOAD = struct.Struct("<BI")        # error record: code, detail
 
 
 class PacketType(enum.IntEnum):
@@ -84,16 +85,12 @@ def encode_config(config):
     """The configuration payload."""
     k = config.kalman
     try:
-        return _pack_config(config, k)
+        return CONFIG.pack(config.k_g, config.c_g, config.polarity, config.k_r, config.c_r,
+                           config.margin, config.max_passes, config.blob_max, config.blob_min,
+                           config.sky_margin, config.sky_density, config.confirm_n,
+                           config.confirm_m, k.q, k.q_wing, k.r, k.r_wing, k.v_var, k.miss_limit)
     except struct.error as error:
         raise ValueError(f"configuration does not fit the protocol's fields: {error}") from None
-
-
-def _pack_config(config, k):
-    return CONFIG.pack(config.k_g, config.c_g, config.polarity, config.k_r, config.c_r,
-                       config.margin, config.max_passes, config.blob_max, config.blob_min,
-                       config.sky_margin, config.sky_density, config.confirm_n, config.confirm_m,
-                       k.q, k.q_wing, k.r, k.r_wing, k.v_var, k.miss_limit)
 
 
 def decode_config(payload):
@@ -147,12 +144,3 @@ def record(kind, seq, payload=b""):
     """One device → host record: header, payload, CRC-16 of both."""
     body = RECORD_HEADER.pack(kind.value, seq & 0xFFFF, len(payload)) + payload
     return body + struct.pack("<H", crc16(body))
-
-
-def parse_record_header(data):
-    """(RecordType or None, seq, payload length) of the first 8 bytes of a record."""
-    magic, seq, length = RECORD_HEADER.unpack(data[:RECORD_HEADER.size])
-    try:
-        return RecordType(magic), seq, length
-    except ValueError:
-        return None, seq, length

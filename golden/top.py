@@ -17,14 +17,13 @@ follow byte for byte:
   answered by an ``ACK`` record; every accepted frame by one ``RESULT`` record.
 """
 
-import struct
-
 import numpy as np
 
 from . import _check
 from .gray import gray
-from .protocol import (CONFIG, END, HEADER, MAGIC, TRAILER, Error, NO_HORIZON, PacketType,
-                       PixelFormat, RecordType, crc16, decode_config, encode_record, record)
+from .protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, TRAILER, Error, NO_HORIZON,
+                       PacketType, PixelFormat, RecordType, crc16, decode_config, encode_record,
+                       record)
 from .roi import MAX_ROI
 from .system import Config, System
 
@@ -32,7 +31,6 @@ __all__ = ["Device", "MAX_WIDTH", "MAX_HEIGHT"]
 
 MAX_WIDTH = 2304
 MAX_HEIGHT = 2304
-ERROR = struct.Struct("<BI")        # code, detail
 NO_SEQ = 0xFFFF                     # errors not tied to a packet
 
 
@@ -69,7 +67,7 @@ class Device:
                 return bytes(out)
 
     def _error(self, out, code, seq=NO_SEQ, detail=0):
-        out += record(RecordType.ERROR, seq, ERROR.pack(code, detail))
+        out += record(RecordType.ERROR, seq, ERROR_PAYLOAD.pack(code, detail))
 
     def _discard(self, n):
         del self.buffer[:n]

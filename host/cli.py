@@ -19,6 +19,7 @@ def _demo(args):
 
 def _run(args):
     import collections
+    import itertools
     import json
 
     from ..golden.sarse import CameraModel
@@ -52,18 +53,14 @@ def _run(args):
                 sent.append(frame)
                 yield frame
 
-        def horizons():
-            for n in range(len(ownship)):
-                yield ownship[n]["horizon"]
-            while True:
-                yield None
+        horizons = itertools.chain((own["horizon"] for own in ownship), itertools.repeat(None))
 
         session, threat = Session(transport), None
         session.configure()
         video = VideoAnnotator(args.video, source.fps) if args.video else None
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with open(args.out, "w") as out:
-            for n, result in enumerate(session.run(frames(), horizons())):
+            for n, result in enumerate(session.run(frames(), horizons)):
                 frame = sent.popleft()
                 own = ownship[n] if n < len(ownship) else LEVEL
                 record = result.as_json()
@@ -140,7 +137,7 @@ def _eval(args):
                                                       per_clip)
     if real is not None and (real / "aot").is_dir():
         report["aot_false_alarms"] = evaluate_aot(real / "aot")
-    report["targets"] = targets(frames, report.get("halmstad_dev"))
+    report["targets"] = targets(rendered, frames, report.get("halmstad_dev"))
     write_report(args.out, report, frames)
     overall = rendered["overall"]
     print(f"lanner eval: rendered {overall['frames']} frames, detection rate "

@@ -249,7 +249,7 @@ def evaluate_aot(aot_dir, downscale=6):
             "false_alarms_per_frame": sum(r["false_alarm"] for r in results) / max(len(results), 1)}
 
 
-def targets(rendered_frames, halmstad=None):
+def targets(rendered, rendered_frames, halmstad=None):
     """The evaluation issue's goals beside what was reached, each with ``met``.
 
     Goals: >= 95 % of frames detected for wingspans >= 2 px in clear, low and medium clouds at
@@ -277,11 +277,9 @@ def targets(rendered_frames, halmstad=None):
         "rendered_high_clouds_detection_rate": goal(
             sum(f["hit"] for f in high) / len(high) if high else None, 0.95, False),
     }
-    threats = [f for f in rendered_frames if f["threat"]["estimate"]["range_m"] is not None]
-    cases = {(f["encounter"], f["clouds"]) for f in threats}
-    if cases:
-        summaries = [_threat_summary([f for f in rendered_frames
-                                      if (f["encounter"], f["clouds"]) == case]) for case in cases]
+    summaries = [case["threat"] for case in rendered["cases"].values()
+                 if case["threat"]["tracked_frames"]]
+    if summaries:
         errors = [abs(s["tcpa_error_rel_5s_after_start"]) for s in summaries
                   if s["tcpa_error_rel_5s_after_start"] is not None]
         # The estimation issue: t_cpa within 10 % within 5 s of track start, on every case.

@@ -8,13 +8,11 @@ packets, a corrupt record or a silent device is a :class:`ProtocolError` with on
 
 import struct
 
-from ..golden.protocol import (RECORD_HEADER, Error, RecordType, config_packet, crc16,
+from ..golden.protocol import (ERROR_PAYLOAD, RECORD_HEADER, Error, RecordType, config_packet, crc16,
                                decode_record, frame_packet, reset_packet)
 from ..golden.system import Config
 
 __all__ = ["Session", "ProtocolError"]
-
-_ERROR = struct.Struct("<BI")
 
 
 class ProtocolError(Exception):
@@ -73,7 +71,7 @@ class Session:
         while True:
             kind, got, payload = self._next_record()
             if kind == RecordType.ERROR:
-                code, detail = _ERROR.unpack(payload)
+                code, detail = ERROR_PAYLOAD.unpack(payload)
                 if got == seq:
                     raise ProtocolError(f"device rejected packet {seq}: {Error(code).name.lower()}"
                                         f" (detail {detail})")

@@ -8,7 +8,7 @@ from scipy.stats import chi2
 
 from encounter_measurements import CAMERA, measurements, track
 from lanner.golden.risk import AlertRule, assess, closest_approach
-from lanner.golden.sarse import EKF, CameraModel, Prior, direction, subtended_angle
+from lanner.golden.sarse import EKF, UKF, CameraModel, Prior, direction, subtended_angle
 
 KINDS = ["ekf", "ukf"]
 
@@ -91,8 +91,7 @@ def test_no_parallax_keeps_the_covariance_healthy(kind):
 @pytest.mark.parametrize("kind", KINDS)
 def test_lost_target_and_outliers(kind):
     frames = measurements("head-on", start=10.0, seconds=8.0, seed=2)
-    filter_ = {"ekf": EKF}.get(kind) or __import__("lanner.golden.sarse", fromlist=["UKF"]).UKF
-    f = filter_(CAMERA)
+    f = {"ekf": EKF, "ukf": UKF}[kind](CAMERA)
     f.initialise(*frames[0][1], own_velocity=frames[0][2])
     for _, z, _, a, _ in frames[1:40]:
         f.predict(0.1, a)
