@@ -2,8 +2,8 @@
 
 A :class:`Transport` is a byte pipe to a device: :meth:`~Transport.write` host packets,
 :meth:`~Transport.read` whatever record bytes have arrived. ``golden`` runs the golden device
-(:class:`lanner.golden.top.Device`) in-process; ``sim`` (the Verilator model of the gateware
-top) and ``usb`` (a board over pyusb) come with the gateware-top issue.
+(:class:`lanner.golden.top.Device`) in-process; ``usb`` is a board over pyusb
+(:mod:`lanner.host.usb`); ``sim`` (the Verilator model of the gateware top) is not built yet.
 """
 
 import abc
@@ -54,11 +54,16 @@ class GoldenTransport(Transport):
         return data
 
 
-BACKENDS = {"golden": GoldenTransport}
+def _usb():
+    from .usb import UsbTransport
+    return UsbTransport()
 
 
-def open_transport(backend, **build):
-    """The transport of a ``--backend`` name."""
+BACKENDS = {"golden": GoldenTransport, "usb": _usb}
+
+
+def open_transport(backend):
+    """The transport of a ``--backend`` name, with the build's default parameters."""
     if backend not in BACKENDS:
-        raise TransportError(f"the {backend} backend is not built yet; use --backend golden")
-    return BACKENDS[backend](**build)
+        raise TransportError(f"the {backend} backend is not built yet; use --backend golden or usb")
+    return BACKENDS[backend]()

@@ -197,7 +197,7 @@ def test_session_reports_rejections_and_silence():
     with pytest.raises(ProtocolError, match="failed its CRC"):
         Session(Corrupting()).configure()
     with pytest.raises(TransportError, match="not built yet"):
-        open_transport("usb")
+        open_transport("sim")
 
 
 def test_header_layout_is_fixed():
