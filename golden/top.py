@@ -21,6 +21,7 @@ import numpy as np
 
 from . import _check
 from .gray import gray
+from .kalman import NOISE_MAX
 from .protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, TRAILER, Error, NO_HORIZON,
                        PacketType, PixelFormat, RecordType, crc16, decode_config, encode_record,
                        record)
@@ -142,11 +143,16 @@ class Device:
             k = getattr(config, name)
             if k < 3 or k % 2 == 0 or k > self.max_window:
                 raise ValueError(f"{name} must be odd, 3 to {self.max_window}, not {k}")
+        if config.polarity not in (1, 2, 3):
+            raise ValueError("polarity must be dark (1), bright (2) or both (3)")
         for name in ("c_g", "c_r"):
             if not -256 <= getattr(config, name) <= 255:
                 raise ValueError(f"{name} must fit 9 signed bits")
         if not 1 <= config.max_passes <= 255 or not 1 <= config.confirm_m <= 8:
             raise ValueError("max_passes or confirm_m out of range")
+        k = config.kalman
+        if max(k.q, k.q_wing, k.r, k.r_wing, k.v_var) > NOISE_MAX:
+            raise ValueError("Kalman noise values must fit the filter's 24-bit inputs")
 
     def _apply(self, out, kind, fmt, seq, width, height, horizon, payload):
         if kind == PacketType.FRAME:

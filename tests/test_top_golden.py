@@ -9,6 +9,7 @@ from lanner.golden.protocol import (CONFIG, HEADER, MAGIC, RECORD_HEADER, Error,
                                     PacketType, RecordType, config_packet, crc16, decode_config,
                                     decode_record, encode_config, encode_record, frame_packet,
                                     packet, reset_packet)
+from lanner.golden.kalman import Params
 from lanner.golden.system import Config, run
 from lanner.golden.top import Device
 from lanner.host.session import ProtocolError, Session
@@ -140,6 +141,9 @@ def test_wrong_payload_crc_is_rejected_without_trace():
     (lambda: packet(PacketType.RESET, b"\x00"), Error.BAD_LENGTH),
     (lambda: config_packet(Config(k_g=4)), Error.BAD_CONFIG),
     (lambda: config_packet(Config(k_g=31)), Error.BAD_CONFIG),    # beyond the build's window
+    (lambda: config_packet(Config(polarity=0)), Error.BAD_CONFIG),
+    (lambda: config_packet(Config(polarity=4)), Error.BAD_CONFIG),
+    (lambda: config_packet(Config(kalman=Params(r=1 << 24))), Error.BAD_CONFIG),
 ])
 def test_rejected_packets_are_skipped(make, error):
     frames, _ = moving_target(frames=2)
