@@ -4,6 +4,8 @@ The same beats and the same checker (:mod:`lanner.sim.frames`) as the cocotb dri
 in-process tests of a kernel.
 """
 
+from amaranth.hdl import Value
+
 from .frames import pack, unpack
 
 __all__ = ["send", "receive", "simulate_ports", "run_stream_kernel", "run_record_kernel",
@@ -16,7 +18,7 @@ async def send(ctx, stream, layout, beats, rng, gap=0.0):
         ctx.set(stream.valid, 0)
         while rng.random() < gap:
             await ctx.tick()
-        ctx.set(stream.payload.as_value(), pack(layout, beat))
+        ctx.set(Value.cast(stream.payload), pack(layout, beat))
         ctx.set(stream.valid, 1)
         await ctx.tick().until(stream.ready)
     ctx.set(stream.valid, 0)
@@ -32,7 +34,7 @@ async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000):
     while len(beats) < count and idle < idle_limit:
         ready = rng.random() >= gap
         ctx.set(stream.ready, ready)
-        _, _, valid, payload = await ctx.tick().sample(stream.valid, stream.payload.as_value())
+        _, _, valid, payload = await ctx.tick().sample(stream.valid, Value.cast(stream.payload))
         if ready and valid:
             beats.append(unpack(layout, payload))
             idle = 0

@@ -1,0 +1,407 @@
+"""The frame protocol on byte streams, the twin of :mod:`lanner.golden.protocol`.
+
+:class:`PacketDecoder` turns host bytes into events, frame pixels and configurations, following
+the golden device's rules (:mod:`lanner.golden.top`, ``docs/protocol.md``) byte for byte: the
+hunt for the magic, the header CRC, the header checks, the skipped payload of a rejected header,
+the trailer. :class:`RecordEncoder` turns record requests into record bytes with their CRC.
+Both are little-endian throughout, like the wire format.
+"""
+
+import binascii
+
+from amaranth.hdl import *
+from amaranth.lib import data, enum, memory, stream, wiring
+from amaranth.lib.wiring import In, Out
+
+from ..golden.protocol import CONFIG, END, HEADER, MAGIC, RESULT, TRAILER, Error, PacketType, RecordType
+from ..golden.top import NO_SEQ
+from .gray import gray
+from .stream import pixel_layout
+from .window import check_positive
+
+__all__ = ["PacketDecoder", "RecordEncoder", "EventKind", "event_layout", "header_layout",
+           "config_layout", "record_layout", "RecordKind", "crc16_byte", "MAX_PAYLOAD"]
+
+# Header bytes 4..19 (the magic is matched, not stored), in wire order.
+header_layout = data.StructLayout({
+    "kind": 8, "format": 8, "seq": 16, "width": 16, "height": 16, "horizon": signed(16),
+    "length": 32, "crc": 16,
+})
+
+# The configuration payload, field for field as protocol.CONFIG packs it.
+config_layout = data.StructLayout({
+    "k_g": 8, "c_g": signed(16), "polarity": 8, "k_r": 8, "c_r": signed(16), "margin": 8,
+    "max_passes": 8, "blob_max": 8, "blob_min": 16, "sky_margin": 8, "sky_density": 8,
+    "confirm_n": 8, "confirm_m": 8, "q": 32, "q_wing": 32, "r": 32, "r_wing": 32, "v_var": 32,
+    "miss_limit": 8,
+})
+assert header_layout.size == 8 * (HEADER.size - len(MAGIC)) and config_layout.size == 8 * CONFIG.size
+
+
+class EventKind(enum.Enum, shape=3):
+    """What the decoder tells the device, in stream order."""
+    ERROR = 0       # an error record: ``code``, ``seq``, ``detail``
+    FRAME = 1       # a usable frame header (see ``frame``); its pixels follow on ``pixels``
+    COMMIT = 2      # the frame's trailer is good: its results stand
+    DROP = 3        # the frame's trailer is bad: it leaves no trace (a BAD_TRAILER record)
+    CONFIG = 4      # a good configuration (see ``config``): apply it and restart; ACK
+    RESET = 5       # restart; ACK
+
+
+event_layout = data.StructLayout({"kind": EventKind, "code": 8, "seq": 16, "detail": 32})
+
+MAX_PAYLOAD = RESULT.size
+# The record request: its payload bytes are those of `result` for a RESULT, `code` and
+# `detail` (protocol.ERROR_PAYLOAD) for an ERROR, none for an ACK.
+record_layout = data.StructLayout({"kind": 2, "seq": 16, "code": 8, "detail": 32})
+
+
+class RecordKind(enum.IntEnum, shape=2):
+    RESULT = 0
+    ACK = 1
+    ERROR = 2
+
+
+def crc16_byte(crc, byte):
+    """CRC-16/CCITT-FALSE of ``crc`` extended by one byte (MSB first, polynomial 0x1021)."""
+    value = crc ^ Cat(C(0, 8), byte)
+    for _ in range(8):
+        value = Mux(value[15], (value << 1) ^ 0x1021, value << 1)[:16]
+    return value
+
+
+_CRC_MAGIC = binascii.crc_hqx(MAGIC, 0xFFFF)
+_RING = 32              # replay ring: the longest rewind is a header's last 19 bytes
+
+
+def _le(value):
+    """An int's little-endian bytes as a constant of their width."""
+    return C(int.from_bytes(value, "little"), 8 * len(value))
+
+
+class _State(enum.Enum, shape=3):
+    HUNT = 0
+    HEADER = 1
+    CHECK = 2
+    SKIP = 3
+    PAYLOAD = 4
+    TRAILER = 5
+    VERDICT = 6
+
+
+class PacketDecoder(wiring.Component):
+    """Host bytes to events, pixels and configurations.
+
+    Bytes the decoder must look at again (a header whose CRC failed, a trailer that was not
+    one) replay from a small ring of the bytes it took, so the input is read exactly once. It
+    stops taking bytes while an event waits, so events and the records they cause keep stream
+    order.
+
+    Parameters
+    ----------
+    max_width, max_height : int
+        Build's largest frame; a larger header is OVERSIZE.
+    max_window : int
+        Build's largest threshold window; a configuration beyond it is BAD_CONFIG.
+
+    Members
+    -------
+    i : ``In(stream.Signature(8))``
+        Host bytes.
+    events : ``Out(stream.Signature(event_layout))``
+        One per error, usable frame header, frame verdict, configuration or reset.
+    pixels : ``Out(stream.Signature(pixel_layout(8)))``
+        Gray pixels of the frame announced by the last FRAME event, with frame markers (BGR24
+        converted as :func:`lanner.golden.gray.gray` does).
+    frame : ``Out(header_layout)``
+        The last header: valid with a FRAME event and until its verdict.
+    config : ``Out(config_layout)``
+        The last configuration payload: valid with a CONFIG event.
+    """
+
+    def __init__(self, *, max_width, max_height, max_window):
+        self._max_width = check_positive(max_width, "max_width")
+        self._max_height = check_positive(max_height, "max_height")
+        self._max_window = check_positive(max_window, "max_window")
+        super().__init__({
+            "i": In(stream.Signature(8)),
+            "events": Out(stream.Signature(event_layout)),
+            "pixels": Out(stream.Signature(pixel_layout(8))),
+            "frame": Out(header_layout),
+            "config": Out(config_layout),
+        })
+
+    def _config_ok(self, c):
+        def window(k):
+            return k[0] & (k >= 3) & (k <= self._max_window)
+
+        def offset(v):
+            return (v >= -256) & (v <= 255)
+        noise_ok = Cat(*((c[name] >> 24) == 0 for name in ("q", "q_wing", "r", "r_wing", "v_var")))
+        return (window(c.k_g) & window(c.k_r) & offset(c.c_g) & offset(c.c_r)
+                & (c.polarity >= 1) & (c.polarity <= 3) & (c.max_passes != 0)
+                & (c.confirm_m >= 1) & (c.confirm_m <= 8) & (c.confirm_n >= 1)
+                & (c.confirm_n <= c.confirm_m) & (c.blob_max != 0) & (c.blob_min != 0)
+                & noise_ok.all())
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.ring = ring = memory.Memory(shape=8, depth=_RING, init=[])
+        ring_r = ring.read_port(domain="comb")
+        ring_w = ring.write_port()
+
+        # The byte source: replayed bytes first, then the input.
+        rd = Signal(range(_RING))
+        wr = Signal(range(_RING))
+        replay = Signal()
+        want = Signal()
+        take = Signal()
+        byte = Signal(8)
+        m.d.comb += [
+            replay.eq(rd != wr),
+            ring_r.addr.eq(rd),
+            byte.eq(Mux(replay, ring_r.data, self.i.payload)),
+            take.eq(want & (replay | self.i.valid)),
+            self.i.ready.eq(want & ~replay),
+            ring_w.addr.eq(wr),
+            ring_w.data.eq(self.i.payload),
+            ring_w.en.eq(take & ~replay),
+        ]
+        with m.If(take):
+            m.d.sync += rd.eq(rd + 1)
+            with m.If(~replay):
+                m.d.sync += wr.eq(wr + 1)
+
+        head = Signal(header_layout)
+        staged = Signal(config_layout)
+        m.d.comb += [self.frame.eq(head), self.config.eq(staged)]
+        trailer = Signal(8 * TRAILER.size)
+        matched = Signal(range(len(MAGIC) + 1))
+        count = Signal(range(max(HEADER.size, TRAILER.size, CONFIG.size) + 1))
+        skipped = Signal(32)            # bytes dropped while hunting, not yet reported
+        skip = Signal(33)               # bytes of a rejected packet still to drop
+        remaining = Signal(32)          # payload bytes still to come
+        crc = Signal(16)
+        payload_crc = Signal(16)
+
+        is_frame = head.kind == PacketType.FRAME
+        is_config = head.kind == PacketType.CONFIG
+        is_reset = head.kind == PacketType.RESET
+        bgr = head.format == 1
+        area = Signal(32)
+        m.d.comb += area.eq(head.width * head.height)
+        expected = Mux(is_frame, Mux(bgr, area + (area << 1), area),
+                       Mux(is_config, CONFIG.size, 0))
+        problem = Signal(8)
+        with m.If(~(is_frame | is_config | is_reset)):
+            m.d.comb += problem.eq(Error.BAD_TYPE)
+        with m.Elif(is_frame & (head.format > 1)):
+            m.d.comb += problem.eq(Error.BAD_FORMAT)
+        with m.Elif(is_frame & ((head.width == 0) | (head.width > self._max_width)
+                                | (head.height == 0) | (head.height > self._max_height))):
+            m.d.comb += problem.eq(Error.OVERSIZE)
+        with m.Elif(head.length != expected):
+            m.d.comb += problem.eq(Error.BAD_LENGTH)
+
+        # Frame pixels: column and row of the next one, B and G of a BGR pixel so far.
+        col = Signal(16)
+        row = Signal(16)
+        channel = Signal(2)
+        blue = Signal(8)
+        green = Signal(8)
+        last_col = col == head.width - 1
+        pixels = self.pixels
+        m.d.comb += [
+            pixels.p.data[0].eq(Mux(bgr, gray(blue, green, byte), byte)),
+            pixels.p.sof.eq((col == 0) & (row == 0)),
+            pixels.p.eol.eq(last_col),
+            pixels.p.eof.eq(last_col & (row == head.height - 1)),
+        ]
+
+        event = self.events.p
+
+        def error(code, seq=NO_SEQ, detail=0):
+            return [event.kind.eq(EventKind.ERROR), event.code.eq(code), event.seq.eq(seq),
+                    event.detail.eq(detail)]
+
+        def hunt():
+            return [matched.eq(0)]
+
+        with m.FSM():
+            with m.State(_State.HUNT):
+                m.d.comb += want.eq(1)
+                with m.If(take):
+                    with m.If(byte == Array(MAGIC)[matched]):
+                        m.d.sync += matched.eq(matched + 1)
+                        with m.If(matched == len(MAGIC) - 1):
+                            m.d.sync += [count.eq(len(MAGIC)), crc.eq(_CRC_MAGIC)]
+                            m.next = _State.HEADER
+                    with m.Elif(byte == MAGIC[0]):
+                        # The magic has no repeated byte: a mismatch can only restart at its first.
+                        m.d.sync += [skipped.eq(skipped + matched), matched.eq(1)]
+                    with m.Else():
+                        m.d.sync += [skipped.eq(skipped + matched + 1), matched.eq(0)]
+
+            with m.State(_State.HEADER):
+                m.d.comb += want.eq(1)
+                with m.If(take):
+                    m.d.sync += [
+                        head.as_value().word_select((count - len(MAGIC))[:4], 8).eq(byte),
+                        count.eq(count + 1),
+                    ]
+                    with m.If(count < HEADER.size - 2):
+                        m.d.sync += crc.eq(crc16_byte(crc, byte))
+                    with m.If(count == HEADER.size - 1):
+                        m.next = _State.CHECK
+
+            with m.State(_State.CHECK):
+                m.d.comb += self.events.valid.eq(1)
+                with m.If(skipped != 0):
+                    m.d.comb += error(Error.RESYNC, detail=skipped)
+                    with m.If(self.events.ready):
+                        m.d.sync += skipped.eq(0)
+                with m.Elif(crc != head.crc):
+                    m.d.comb += error(Error.HEADER_CRC)
+                    with m.If(self.events.ready):
+                        # Hunt again from the byte after the magic's first (which the golden
+                        # device drops without counting it as skipped).
+                        m.d.sync += rd.eq(rd - (HEADER.size - 1))
+                        m.d.sync += hunt()
+                        m.next = _State.HUNT
+                with m.Elif(problem != 0):
+                    m.d.comb += error(problem, head.seq,
+                                      Mux(problem == Error.OVERSIZE,
+                                          Cat(head.height, head.width), 0))
+                    with m.If(self.events.ready):
+                        m.d.sync += skip.eq(head.length + TRAILER.size)
+                        m.next = _State.SKIP
+                with m.Else():
+                    m.d.comb += [event.kind.eq(EventKind.FRAME), event.seq.eq(head.seq),
+                                 self.events.valid.eq(is_frame)]
+                    with m.If(self.events.ready | ~is_frame):
+                        m.d.sync += [remaining.eq(head.length), payload_crc.eq(0xFFFF), count.eq(0),
+                                     col.eq(0), row.eq(0), channel.eq(0)]
+                        with m.If(is_reset):
+                            m.next = _State.TRAILER
+                        with m.Else():
+                            m.next = _State.PAYLOAD
+
+            with m.State(_State.SKIP):
+                m.d.comb += want.eq(1)
+                with m.If(take):
+                    m.d.sync += skip.eq(skip - 1)
+                    with m.If(skip == 1):
+                        m.d.sync += hunt()
+                        m.next = _State.HUNT
+
+            with m.State(_State.PAYLOAD):
+                pixel_out = is_frame & (~bgr | (channel == 2))
+                m.d.comb += [
+                    want.eq(~pixel_out | pixels.ready),
+                    pixels.valid.eq(pixel_out & (replay | self.i.valid)),
+                ]
+                with m.If(take):
+                    m.d.sync += [remaining.eq(remaining - 1),
+                                 payload_crc.eq(crc16_byte(payload_crc, byte))]
+                    with m.If(is_config):
+                        m.d.sync += [staged.as_value().word_select(count, 8).eq(byte),
+                                     count.eq(count + 1)]
+                    with m.Elif(bgr & (channel != 2)):
+                        m.d.sync += channel.eq(channel + 1)
+                        with m.If(channel == 0):
+                            m.d.sync += blue.eq(byte)
+                        with m.Else():
+                            m.d.sync += green.eq(byte)
+                    with m.Else():
+                        m.d.sync += [channel.eq(0), col.eq(Mux(last_col, 0, col + 1)),
+                                     row.eq(row + last_col)]
+                    with m.If(remaining == 1):
+                        m.d.sync += count.eq(0)
+                        m.next = _State.TRAILER
+
+            with m.State(_State.TRAILER):
+                m.d.comb += want.eq(1)
+                with m.If(take):
+                    m.d.sync += [trailer.word_select(count, 8).eq(byte), count.eq(count + 1)]
+                    with m.If(count == TRAILER.size - 1):
+                        m.next = _State.VERDICT
+
+            with m.State(_State.VERDICT):
+                good = (trailer == Cat(_le(END), payload_crc))
+                m.d.comb += [self.events.valid.eq(1), event.seq.eq(head.seq)]
+                with m.If(is_frame):
+                    m.d.comb += event.kind.eq(Mux(good, EventKind.COMMIT, EventKind.DROP))
+                with m.Elif(~good):
+                    m.d.comb += error(Error.BAD_TRAILER, head.seq)
+                with m.Elif(is_reset):
+                    m.d.comb += event.kind.eq(EventKind.RESET)
+                with m.Elif(self._config_ok(staged)):
+                    m.d.comb += event.kind.eq(EventKind.CONFIG)
+                with m.Else():
+                    m.d.comb += error(Error.BAD_CONFIG, head.seq)
+                with m.If(self.events.ready):
+                    with m.If(~good):
+                        # Hunt again from the trailer's first byte.
+                        m.d.sync += rd.eq(rd - TRAILER.size)
+                    m.d.sync += hunt()
+                    m.next = _State.HUNT
+        return m
+
+
+class RecordEncoder(wiring.Component):
+    """Record requests to record bytes: magic, seq, length, payload, CRC-16 of all before.
+
+    A request stays valid, and its ``result`` stable, until the record's last byte has gone:
+    the request is taken with that byte.
+
+    Members
+    -------
+    i : ``In(stream.Signature(record_layout))``
+    result : ``In(8 * RESULT.size)``
+        The RESULT payload bytes (``lanner.golden.protocol.encode_record``), first byte in the
+        least significant bits.
+    o : ``Out(stream.Signature(8))``
+        Record bytes.
+    """
+
+    def __init__(self):
+        super().__init__({
+            "i": In(stream.Signature(record_layout)),
+            "result": In(8 * RESULT.size),
+            "o": Out(stream.Signature(8)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        request = self.i.p
+        magic = Signal(32)
+        length = Signal(16)
+        payload = Signal(8 * RESULT.size)
+        with m.Switch(request.kind):
+            with m.Case(RecordKind.RESULT):
+                m.d.comb += [magic.eq(_le(RecordType.RESULT.value)), length.eq(RESULT.size),
+                             payload.eq(self.result)]
+            with m.Case(RecordKind.ACK):
+                m.d.comb += [magic.eq(_le(RecordType.ACK.value)), length.eq(0)]
+            with m.Default():
+                m.d.comb += [magic.eq(_le(RecordType.ERROR.value)), length.eq(5),
+                             payload.eq(Cat(request.code, request.detail))]
+        body = Cat(magic, request.seq, length, payload)
+        index = Signal(range(8 + RESULT.size + 2))
+        crc = Signal(16, init=0xFFFF)
+        in_body = index < 8 + length
+        value = Mux(in_body, body.word_select(index, 8),
+                    Mux(index == 8 + length, crc[:8], crc[8:]))
+        last = index == 8 + length + 1
+        m.d.comb += [
+            self.o.valid.eq(self.i.valid),
+            self.o.payload.eq(value),
+            self.i.ready.eq(self.o.ready & last),
+        ]
+        with m.If(self.o.valid & self.o.ready):
+            m.d.sync += index.eq(Mux(last, 0, index + 1))
+            with m.If(in_body):
+                m.d.sync += crc.eq(crc16_byte(crc, value))
+            with m.If(last):
+                m.d.sync += crc.eq(0xFFFF)
+        return m
