@@ -1,6 +1,5 @@
 """Colour to gray conversion, the twin of :mod:`lanner.golden.gray`."""
 
-from amaranth.hdl import *
 
 from ..golden.gray import SHIFT, WEIGHT_B, WEIGHT_G, WEIGHT_R
 
