@@ -1,0 +1,108 @@
+# amaranth: UnusedElaboratable=no
+"""The blob and sky-limit kernels in Amaranth's simulator against golden
+``select(blobs(gated))`` and ``sky_limit``."""
+
+import numpy as np
+import pytest
+from amaranth.hdl import unsigned
+
+from lanner import golden
+from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.rtl.blobs import Blobs, SkyLimit
+from lanner.rtl.centroid import gate_layout, moments_layout
+from lanner.rtl.stream import pixel_layout
+from lanner.sim.amaranth_stream import run_record_kernel
+from lanner.sim.frames import check_records, pack
+
+GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)]
+EMPTY = dict.fromkeys(golden.Moments._fields, 0)
+
+
+def expected(frame, gate, max_side, min_count):
+    gated = frame.copy()
+    if gate is not None:
+        inside = np.zeros_like(frame)
+        x, y, w, h = gate
+        inside[max(y, 0):max(y + h, 0), max(x, 0):max(x + w, 0)] = True
+        gated &= inside
+    best = select(blobs(gated), max_side, min_count)
+    return best._asdict() if best else EMPTY
+
+
+def run(frames, gates, params, seed, max_width=64, max_height=64):
+    def setup(ctx, dut, n):
+        ctx.set(dut.gate_en, gates[n] is not None)
+        ctx.set(dut.gate.as_value(), pack(gate_layout(max_width, max_height),
+                                          dict(zip("xywh", gates[n] or (0, 0, 0, 0)))))
+        ctx.set(dut.max_side, params[n][0])
+        ctx.set(dut.min_count, params[n][1])
+
+    return run_record_kernel(
+        lambda: Blobs(max_width=max_width, max_height=max_height, queue=4),
+        [f.astype(int) for f in frames], in_layout=pixel_layout(1),
+        out_layout=moments_layout(max_width, max_height), seed=seed, gaps=GAPS[seed % 4],
+        setup=setup, idle_limit=20_000)
+
+
+def shapes():
+    """Named frames that stress merging: U, W, spiral, comb, diagonal chains."""
+    u = np.zeros((6, 9), bool)
+    u[0:5, 0] = u[0:5, 8] = u[4, :] = True
+    w = np.zeros((5, 13), bool)
+    for col in range(0, 13, 4):
+        w[0:4, col] = True
+    w[4, :] = True
+    spiral = np.zeros((11, 11), bool)
+    spiral[0, :] = spiral[:, 10] = spiral[10, :] = spiral[2:, 0] = True
+    spiral[2, 0:9] = spiral[2:9, 8] = spiral[8, 2:9] = spiral[4:8, 2] = spiral[4, 2:7] = True
+    comb = np.zeros((7, 15), bool)
+    comb[:, ::2] = True
+    comb[6, :] = True
+    diagonal = np.eye(9, dtype=bool) | np.eye(9, dtype=bool)[::-1]
+    checker = (np.indices((8, 8)).sum(axis=0) % 2).astype(bool)
+    staircase = np.zeros((6, 12), bool)
+    for row in range(6):
+        staircase[row, 2 * row:2 * row + 2] = True
+    return [u, w, spiral, comb, diagonal, checker, staircase, w[::-1], u[::-1],
+            np.ones((5, 7), bool), np.zeros((3, 5), bool), np.ones((1, 1), bool)]
+
+
+def test_blobs_named_shapes():
+    frames = shapes()
+    gates = [None] * len(frames)
+    params = [(96, 1)] * len(frames)
+    records = run(frames, gates, params, seed=1)
+    check_records([expected(f, None, 96, 1) for f in frames], records)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_blobs_random(seed):
+    rng = np.random.default_rng(seed)
+    sizes = [(1, 1), (1, 17), (17, 1), (9, 13), (23, 31), (64, 64), (5, 64)]
+    frames = [rng.random(s) < rng.choice([0.05, 0.2, 0.45, 0.6]) for s in sizes]
+    gates = [None, (2, 0, 9, 1), None, (-3, 2, 8, 50), None, (5, 7, 40, 30), (0, 0, 64, 3)]
+    params = [(int(rng.integers(1, 12)), int(rng.integers(1, 6))) for _ in sizes]
+    params[5] = (96, 1)
+    records = run(frames, gates, params, seed=seed)
+    check_records([expected(f, g, *p) for f, g, p in zip(frames, gates, params)], records)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_sky_limit(seed):
+    rng = np.random.default_rng(seed)
+    sizes = [(1, 1), (7, 20), (20, 7), (13, 33), (1, 40), (30, 64)]
+    frames = []
+    for shape in sizes:
+        frame = rng.random(shape) < 0.05
+        frame[int(rng.integers(0, shape[0])):] |= rng.random((1, shape[1])) < rng.random()
+        frames.append(frame)
+    densities = [int(v) for v in rng.integers(0, 30, len(frames))]
+
+    def setup(ctx, dut, n):
+        ctx.set(dut.density, densities[n])
+
+    records = run_record_kernel(
+        lambda: SkyLimit(max_width=64, max_height=64), [f.astype(int) for f in frames],
+        in_layout=pixel_layout(1), out_layout=unsigned(7), seed=seed, gaps=GAPS[seed % 4],
+        setup=setup)
+    assert records == [sky_limit(f, d) if d else f.shape[0] for f, d in zip(frames, densities)]
