@@ -62,12 +62,32 @@ class RecordKind(enum.IntEnum, shape=2):
     ERROR = 2
 
 
-def crc16_byte(crc, byte):
-    """CRC-16/CCITT-FALSE of ``crc`` extended by one byte (MSB first, polynomial 0x1021)."""
-    value = crc ^ Cat(C(0, 8), byte)
+def _crc16_terms():
+    """Which bits of (crc, byte) each bit of the next CRC XORs: the byte step is linear."""
+    # Symbolic run of the bitwise algorithm; a bit is the set of inputs it XORs
+    # (0-15: crc, 16-23: byte).
+    value = [{n} for n in range(16)]
+    for n in range(8):
+        value[8 + n] = value[8 + n] ^ {16 + n}
     for _ in range(8):
-        value = Mux(value[15], (value << 1) ^ 0x1021, value << 1)[:16]
-    return value
+        top = value[15]
+        value = [set()] + value[:15]
+        for n in range(16):
+            if 0x1021 >> n & 1:
+                value[n] = value[n] ^ top
+    return [sorted(bit) for bit in value]
+
+
+_CRC16_TERMS = _crc16_terms()
+
+
+def crc16_byte(crc, byte):
+    """CRC-16/CCITT-FALSE of ``crc`` extended by one byte (MSB first, polynomial 0x1021).
+
+    One XOR per output bit over the bits it depends on, so the expression stays flat.
+    """
+    bits = Cat(crc, byte)
+    return Cat(*(Cat(*(bits[n] for n in terms)).xor() for terms in _CRC16_TERMS))
 
 
 _CRC_MAGIC = binascii.crc_hqx(MAGIC, 0xFFFF)

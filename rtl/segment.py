@@ -27,7 +27,7 @@ class RoiSegment(wiring.Component):
     Parameters
     ----------
     k : int
-        Window of the ROI thresholds (build parameter).
+        Largest window of the ROI thresholds (build parameter).
     max_roi : int
         Largest ROI side.
 
@@ -39,6 +39,8 @@ class RoiSegment(wiring.Component):
         The binary ROI of the global threshold, same size.
     c : ``In(signed(9))``
         Offset of the ROI thresholds.
+    window : ``In(range(k + 1), init=k)``
+        Window of the ROI thresholds, odd, 3 to ``k``.
     max_passes : ``In(8)``
         Recall pass cap.
     silhouette : ``Out(stream.Signature(pixel_layout(1)))``
@@ -58,6 +60,7 @@ class RoiSegment(wiring.Component):
             "gray": In(stream.Signature(pixel_layout(8))),
             "marker": In(stream.Signature(pixel_layout(1))),
             "c": In(signed(9)),
+            "window": In(range(self._k + 1), init=self._k),
             "max_passes": In(8, init=MAX_PASSES),
             "silhouette": Out(stream.Signature(pixel_layout(1))),
             "status": Out(stream.Signature(status_layout)),
@@ -76,6 +79,7 @@ class RoiSegment(wiring.Component):
 
         m.d.comb += [
             threshold.c.eq(self.c),
+            threshold.window.eq(self.window),
             threshold.polarity.eq(Polarity.BOTH),
             recall.max_passes.eq(self.max_passes),
             self.error.eq(threshold.error | closing.error | recall.error | centroid.error),

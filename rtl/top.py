@@ -1,0 +1,431 @@
+"""The device on its byte streams, the twin of :mod:`lanner.golden.top`.
+
+Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of DESIGN §5
+(global threshold; gated centroid, blob candidate and sky limit; gray and binary ROI capture; ROI
+segmentation with recall; Kalman filter) → :class:`~lanner.rtl.protocol.RecordEncoder` → record
+bytes, equal byte for byte to :class:`lanner.golden.top.Device`'s.
+
+A controller runs each frame's scalar work (``golden.system.System.step``): before the frame it
+fixes the sky limit, the ROI and the gate; after it, once the trailer is known good, it turns
+the silhouette into a measurement (one shared divider), steps the filter, updates the
+confirmation and chooses the next ROI. It changes no state before the trailer's verdict, so a
+dropped frame leaves no trace. The next frame's pixels wait until the record is out: the ROI
+work after a frame is a few thousand cycles, hidden behind the host link (``docs/top.md``).
+"""
+
+from amaranth.hdl import *
+from amaranth.lib import enum, stream, wiring
+from amaranth.lib.wiring import In, Out
+from amaranth.utils import bits_for
+
+from ..golden.kalman import F_POS
+from ..golden.protocol import RESULT, Error, NO_HORIZON, encode_config
+from ..golden.system import Config, Flags
+from .blobs import Blobs, SkyLimit
+from .centroid import Centroid, moments_layout
+from .kalman import KalmanFilter
+from .protocol import EventKind, PacketDecoder, RecordEncoder, RecordKind, config_layout
+from .roi import RoiCapture, window_layout
+from .segment import RoiSegment
+from .stream import Broadcast, pixel_layout
+from .threshold import AdaptiveThreshold
+from .window import check_positive, check_window_size
+
+__all__ = ["Top", "Divider"]
+
+
+def _default_config():
+    """The golden device's power-on configuration, field by field as the decoder shows it."""
+    raw = int.from_bytes(encode_config(Config()), "little")
+    fields = {}
+    for name, field in config_layout:
+        shape = Shape.cast(field.shape)
+        bits = raw >> field.offset & ((1 << shape.width) - 1)
+        fields[name] = bits - (1 << shape.width) if shape.signed and bits >> (shape.width - 1) \
+            else bits
+    return fields
+
+
+class Divider(wiring.Component):
+    """Unsigned restoring division, one quotient bit per cycle.
+
+    Members
+    -------
+    start : ``In(1)``
+        Pulse: divide ``numerator`` by ``denominator`` (sampled now).
+    numerator : ``In(numerator_bits)``
+    denominator : ``In(denominator_bits)``
+    busy : ``Out(1)``
+    quotient : ``Out(numerator_bits)``
+        Valid once ``busy`` falls.
+    """
+
+    def __init__(self, numerator_bits, denominator_bits):
+        self._n = check_positive(numerator_bits, "numerator_bits")
+        self._d = check_positive(denominator_bits, "denominator_bits")
+        super().__init__({
+            "start": In(1), "numerator": In(self._n), "denominator": In(self._d),
+            "busy": Out(1), "quotient": Out(self._n),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        remainder = Signal(self._d + 1)
+        divisor = Signal(self._d)
+        left = Signal(range(self._n + 1))
+        shifted = Cat(self.quotient[-1], remainder)
+        fits = shifted >= divisor
+        m.d.comb += self.busy.eq(left != 0)
+        with m.If(self.start):
+            m.d.sync += [remainder.eq(0), divisor.eq(self.denominator),
+                         self.quotient.eq(self.numerator), left.eq(self._n)]
+        with m.Elif(self.busy):
+            m.d.sync += [remainder.eq(Mux(fits, shifted - divisor, shifted)),
+                         self.quotient.eq(Cat(fits, self.quotient[:-1])), left.eq(left - 1)]
+        return m
+
+
+class _State(enum.Enum, shape=4):
+    IDLE = 0
+    FRAME = 1           # pixels stream; collect the kernels' results and the verdict
+    DROP = 2
+    MEASURE_X = 3
+    MEASURE_Y = 4
+    FILTER = 5
+    PREDICTION = 6
+    NEXT_ROI = 7
+    BLOB_Y = 8
+    BLOB_WAIT = 9
+    RECORD = 10
+    RESTART = 11
+
+
+class Top(wiring.Component):
+    """The whole device without its USB PHY: host bytes in, record bytes out.
+
+    Parameters
+    ----------
+    max_width, max_height : int
+        Largest frame.
+    max_roi : int
+        Largest ROI side.
+    max_window : int
+        Largest threshold window (``k_g`` and ``k_r``), odd.
+
+    Members
+    -------
+    i : ``In(stream.Signature(8))``
+        Host bytes (``docs/protocol.md``).
+    o : ``Out(stream.Signature(8))``
+        Record bytes.
+    """
+
+    def __init__(self, *, max_width, max_height, max_roi=128, max_window=15):
+        self._max_width = check_positive(max_width, "max_width")
+        self._max_height = check_positive(max_height, "max_height")
+        self._max_roi = check_positive(max_roi, "max_roi")
+        self._max_window = check_window_size(max_window)
+        super().__init__({
+            "i": In(stream.Signature(8)),
+            "o": Out(stream.Signature(8)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        width_max, height_max, roi = self._max_width, self._max_height, self._max_roi
+        windows = window_layout(width_max, height_max)
+        frame_moments = moments_layout(width_max, height_max)
+        roi_moments = moments_layout(roi, roi)
+
+        m.submodules.decoder = decoder = PacketDecoder(
+            max_width=width_max, max_height=height_max, max_window=self._max_window)
+        m.submodules.encoder = encoder = RecordEncoder()
+        wiring.connect(m, wiring.flipped(self.i), decoder.i)
+        wiring.connect(m, encoder.o, wiring.flipped(self.o))
+
+        # --- the per-frame pipeline --------------------------------------------------------------
+        m.submodules.pixels = pixels = Broadcast(pixel_layout(8))
+        m.submodules.threshold = threshold = AdaptiveThreshold(max_width=width_max,
+                                                               k=self._max_window)
+        m.submodules.binary = binary = Broadcast(pixel_layout(1), 4)
+        m.submodules.centroid = centroid = Centroid(max_width=width_max, max_height=height_max)
+        m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max)
+        m.submodules.sky = sky_limit = SkyLimit(max_width=width_max, max_height=height_max)
+        m.submodules.gray_roi = gray_roi = RoiCapture(bits=8, max_roi=roi, max_width=width_max,
+                                                      max_height=height_max)
+        m.submodules.marker_roi = marker_roi = RoiCapture(bits=1, max_roi=roi,
+                                                          max_width=width_max,
+                                                          max_height=height_max)
+        m.submodules.segment = segment = RoiSegment(k=self._max_window, max_roi=roi)
+        restart = Signal()
+        m.submodules.kalman = kalman = ResetInserter(restart)(KalmanFilter())
+        wiring.connect(m, decoder.pixels, pixels.i)
+        wiring.connect(m, pixels.o[0], gray_roi.i)
+        wiring.connect(m, pixels.o[1], threshold.i)
+        wiring.connect(m, threshold.o, binary.i)
+        for n, kernel in enumerate((centroid, blobs, sky_limit, marker_roi)):
+            wiring.connect(m, binary.o[n], kernel.i)
+        wiring.connect(m, gray_roi.o, segment.gray)
+        wiring.connect(m, marker_roi.o, segment.marker)
+        m.d.comb += segment.silhouette.ready.eq(1)
+
+        # --- configuration and the state a good frame commits ------------------------------------
+        cfg = Signal(config_layout, init=_default_config())
+        frame = Signal(32)
+        window = Signal(windows)                # the ROI fixed for the next frame
+        tracking = Signal()
+        confirmed = Signal()
+        history = Signal(8)
+        sky_known = Signal()
+        sky_estimate = Signal(bits_for(height_max))
+        m.d.comb += [
+            threshold.window.eq(cfg.k_g), threshold.c.eq(cfg.c_g),
+            threshold.polarity.eq(cfg.polarity),
+            segment.window.eq(cfg.k_r), segment.c.eq(cfg.c_r),
+            segment.max_passes.eq(cfg.max_passes),
+            blobs.max_side.eq(cfg.blob_max), blobs.min_count.eq(cfg.blob_min),
+            sky_limit.density.eq(cfg.sky_density),
+            kalman.q.eq(cfg.q), kalman.q_wing.eq(cfg.q_wing), kalman.r.eq(cfg.r),
+            kalman.r_wing.eq(cfg.r_wing), kalman.v_var.eq(cfg.v_var),
+            kalman.miss_limit.eq(cfg.miss_limit),
+        ]
+
+        # --- before a frame: sky rows, the ROI cut at them, the gate ------------------------------
+        head = decoder.frame
+        limit = Signal(signed(19))
+        m.d.comb += limit.eq(Mux(head.horizon != NO_HORIZON, head.horizon,
+                                 Mux(sky_known, sky_estimate, head.height + cfg.sky_margin)))
+        below = limit - cfg.sky_margin
+        sky_now = Signal(16)
+        m.d.comb += sky_now.eq(Mux(below < 0, 0, Mux(below > head.height, head.height, below)))
+        cut = Signal(windows)
+        room = sky_now - window.y
+        m.d.comb += cut.eq(window)
+        with m.If(window.y + window.h > sky_now):
+            m.d.comb += cut.h.eq(Mux(room < 0, 0, Mux(room < window.h, room, window.h)))
+        sky = Signal(16)                        # this frame's
+        roi_window = Signal(windows)
+        gate = Signal(windows)
+        for kernel in (gray_roi, marker_roi):
+            m.d.comb += kernel.window.eq(roi_window)
+        for kernel in (centroid, blobs):
+            m.d.comb += [kernel.gate.eq(gate), kernel.gate_en.eq(1)]
+
+        # --- a frame's results -------------------------------------------------------------------
+        global_moments = Signal(frame_moments)
+        blob = Signal(frame_moments)
+        limit_seen = Signal.like(sky_limit.o.p)
+        stored = Signal(windows)
+        passes = Signal(8)
+        not_converged = Signal()
+        silhouette = Signal(roi_moments)
+        results = [(centroid.o, global_moments), (blobs.o, blob), (sky_limit.o, limit_seen),
+                   (gray_roi.captured, stored), (marker_roi.captured, None),
+                   (segment.moments, silhouette)]
+        got = Signal(len(results) + 1)          # the last bit: the recall status
+        for n, (port, target) in enumerate(results):
+            m.d.comb += port.ready.eq(~got[n])
+            with m.If(port.valid & ~got[n]):
+                m.d.sync += got[n].eq(1)
+                if target is not None:
+                    m.d.sync += target.eq(port.p)
+        m.d.comb += segment.status.ready.eq(~got[-1])
+        with m.If(segment.status.valid & ~got[-1]):
+            m.d.sync += [got[-1].eq(1), passes.eq(segment.status.p.passes),
+                         not_converged.eq(segment.status.p.not_converged)]
+        with m.If(gray_roi.captured.valid & ~got[3] & ((gray_roi.captured.p.w == 0)
+                                                      | (gray_roi.captured.p.h == 0))):
+            # An empty ROI is not segmented.
+            m.d.sync += [got[5].eq(1), got[-1].eq(1), silhouette.eq(0), passes.eq(0),
+                         not_converged.eq(0)]
+
+        # --- after a good frame: measurement, filter, confirmation, next ROI ----------------------
+        numerator_bits = max(len(silhouette.sum_x) + F_POS + 2, len(blob.sum_x) + 2)
+        m.submodules.divider = divider = Divider(numerator_bits, len(blob.count) + 1)
+        n_pixels = silhouette.count
+        side = Mux(silhouette.xmax - silhouette.xmin > silhouette.ymax - silhouette.ymin,
+                   silhouette.xmax - silhouette.xmin, silhouette.ymax - silhouette.ymin)
+        rejected = (n_pixels != 0) & (side >= cfg.blob_max)
+        measured = (n_pixels != 0) & ~rejected
+        x = Signal(signed(32))
+        y = Signal(signed(32))
+        wing = Signal(signed(32))
+        m.d.comb += wing.eq((silhouette.xmax - silhouette.xmin + 1) << F_POS)
+        prediction = Signal.like(kalman.pred.p)
+        status = prediction.status              # golden Status and the filter's share encodings
+        still = (status == 1) | (status == 2)   # tracking or coasting
+        mask = (C(1, 9) << cfg.confirm_m) - 1
+        new_history = ((history << 1) | measured) & mask
+        ones = sum(new_history[n] for n in range(8))
+        new_confirmed = still & (confirmed | (ones >= cfg.confirm_n))
+        detected = measured & new_confirmed
+        flags = Cat(not_converged, prediction.saturated != 0, rejected)
+        assert [Flags.NOT_CONVERGED, Flags.SATURATED, Flags.REJECTED] == [1, 2, 4]
+        next_window = Signal(windows)
+        centre_x = Signal(signed(20))
+        centre_y = Signal(signed(20))
+        span = Signal(signed(20))
+
+        half_px = 1 << (F_POS - 1)
+        half_max = (roi - 1) // 2
+        half = Mux((span >> 1) + cfg.margin > half_max, half_max, (span >> 1) + cfg.margin)
+
+        def saturate(value, low, high):
+            return Mux(value < low, low, Mux(value > high, high, value))
+
+        # Coordinates beyond these give the same (empty) capture and gate as the exact ones.
+        m.d.comb += [
+            next_window.x.eq(saturate(centre_x - half, -roi, width_max)),
+            next_window.y.eq(saturate(centre_y - half, -roi, height_max)),
+            next_window.w.eq(2 * half + 1), next_window.h.eq(2 * half + 1),
+        ]
+
+        m.d.comb += encoder.result.eq(Cat(*_result_fields(m, [
+            (frame, 4), (status, 1), (flags, 1), *_moments(global_moments), *_moments(blob),
+            (sky, 2), (stored.x, 2), (stored.y, 2), (stored.w, 2), (stored.h, 2), (passes, 1),
+            *_moments(silhouette), (measured, 1), (detected, 1),
+            (Mux(detected, x, 0), 4, True), (Mux(detected, y, 0), 4, True),
+            (Mux(detected, wing, 0), 4, True),
+            (prediction.x, 4, True), (prediction.y, 4, True), (prediction.wing, 4, True),
+            (prediction.var_x, 4), (prediction.var_y, 4), (prediction.var_wing, 4),
+            (prediction.status, 1), (prediction.misses, 1), (prediction.saturated, 1)])))
+
+        event = decoder.events
+        request = encoder.i
+        with m.FSM():
+            with m.State(_State.IDLE):
+                kind = event.p.kind
+                m.d.comb += [request.p.seq.eq(event.p.seq), request.p.code.eq(event.p.code),
+                             request.p.detail.eq(event.p.detail)]
+                with m.If(event.valid & (kind == EventKind.ERROR)):
+                    m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.ERROR),
+                                 event.ready.eq(request.ready)]
+                with m.Elif(event.valid & ((kind == EventKind.CONFIG)
+                                           | (kind == EventKind.RESET))):
+                    m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.ACK),
+                                 event.ready.eq(request.ready)]
+                    with m.If(request.ready):
+                        with m.If(kind == EventKind.CONFIG):
+                            m.d.sync += cfg.eq(decoder.config)
+                        m.next = _State.RESTART
+                with m.Elif(event.valid & (kind == EventKind.FRAME)):
+                    m.d.comb += event.ready.eq(1)
+                    m.d.sync += [sky.eq(sky_now), roi_window.eq(cut), got.eq(0),
+                                 gate.eq(Mux(tracking, cut.as_value(),
+                                             Cat(C(0, len(gate.x)), C(0, len(gate.y)),
+                                                 head.width[:len(gate.w)],
+                                                 sky_now[:len(gate.h)])))]
+                    m.next = _State.FRAME
+
+            with m.State(_State.RESTART):
+                m.d.comb += restart.eq(1)
+                m.d.sync += [frame.eq(0), window.eq(0), tracking.eq(0), confirmed.eq(0),
+                             history.eq(0), sky_known.eq(0)]
+                m.next = _State.IDLE
+
+            with m.State(_State.FRAME):
+                verdict = event.valid & ((event.p.kind == EventKind.COMMIT)
+                                         | (event.p.kind == EventKind.DROP))
+                with m.If(got.all() & verdict):
+                    with m.If(event.p.kind == EventKind.DROP):
+                        m.next = _State.DROP
+                    with m.Elif(measured):
+                        m.d.comb += [divider.start.eq(1),
+                                     divider.numerator.eq((silhouette.sum_x << (F_POS + 1))
+                                                          + n_pixels),
+                                     divider.denominator.eq(n_pixels << 1)]
+                        m.next = _State.MEASURE_X
+                    with m.Else():
+                        m.next = _State.FILTER
+
+            with m.State(_State.DROP):
+                m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.ERROR),
+                             request.p.seq.eq(event.p.seq), request.p.code.eq(Error.BAD_TRAILER),
+                             event.ready.eq(request.ready)]
+                with m.If(request.ready):
+                    m.next = _State.IDLE
+
+            with m.State(_State.MEASURE_X):
+                with m.If(~divider.busy):
+                    m.d.sync += x.eq((stored.x << F_POS) + divider.quotient)
+                    m.d.comb += [divider.start.eq(1),
+                                 divider.numerator.eq((silhouette.sum_y << (F_POS + 1))
+                                                      + n_pixels),
+                                 divider.denominator.eq(n_pixels << 1)]
+                    m.next = _State.MEASURE_Y
+            with m.State(_State.MEASURE_Y):
+                with m.If(~divider.busy):
+                    m.d.sync += y.eq((stored.y << F_POS) + divider.quotient)
+                    m.next = _State.FILTER
+
+            with m.State(_State.FILTER):
+                m.d.comb += [kalman.meas.valid.eq(1), kalman.meas.p.x.eq(x),
+                             kalman.meas.p.y.eq(y), kalman.meas.p.wing.eq(wing),
+                             kalman.meas.p.valid.eq(measured)]
+                with m.If(kalman.meas.ready):
+                    m.next = _State.PREDICTION
+            with m.State(_State.PREDICTION):
+                m.d.comb += kalman.pred.ready.eq(1)
+                with m.If(kalman.pred.valid):
+                    m.d.sync += prediction.eq(kalman.pred.p)
+                    m.next = _State.NEXT_ROI
+            # The next ROI: on the prediction while a track exists, else on the blob.
+            with m.State(_State.NEXT_ROI):
+                with m.If(still):
+                    m.d.sync += [
+                        centre_x.eq((prediction.x + half_px) >> F_POS),
+                        centre_y.eq((prediction.y + half_px) >> F_POS),
+                        span.eq(Mux(prediction.wing + half_px < 0, 0,
+                                    (prediction.wing + half_px) >> F_POS)),
+                    ]
+                    m.next = _State.RECORD
+                with m.Elif(blob.count != 0):
+                    m.d.comb += [divider.start.eq(1),
+                                 divider.numerator.eq((blob.sum_x << 1) + blob.count),
+                                 divider.denominator.eq(blob.count << 1)]
+                    m.d.sync += span.eq(blob.xmax - blob.xmin + 1)
+                    m.next = _State.BLOB_Y
+                with m.Else():
+                    m.next = _State.RECORD          # no ROI
+            with m.State(_State.BLOB_Y):
+                with m.If(~divider.busy):
+                    m.d.sync += centre_x.eq(divider.quotient)
+                    m.d.comb += [divider.start.eq(1),
+                                 divider.numerator.eq((blob.sum_y << 1) + blob.count),
+                                 divider.denominator.eq(blob.count << 1)]
+                    m.next = _State.BLOB_WAIT
+            with m.State(_State.BLOB_WAIT):
+                with m.If(~divider.busy):
+                    m.d.sync += centre_y.eq(divider.quotient)
+                    m.next = _State.RECORD
+
+            with m.State(_State.RECORD):
+                m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.RESULT),
+                             request.p.seq.eq(event.p.seq), event.ready.eq(request.ready)]
+                with m.If(request.ready):
+                    # The frame is out: its state changes stand.
+                    m.d.sync += [frame.eq(frame + 1), tracking.eq(still),
+                                 confirmed.eq(new_confirmed), history.eq(new_history),
+                                 window.eq(Mux(still | (blob.count != 0), next_window.as_value(),
+                                               0))]
+                    with m.If(cfg.sky_density != 0):
+                        m.d.sync += [sky_known.eq(1), sky_estimate.eq(limit_seen)]
+                    m.next = _State.IDLE
+        return m
+
+
+def _moments(moments):
+    """A Moments' fields as the record packs them (protocol.MOMENTS: IQQHHHH)."""
+    return [(moments.count, 4), (moments.sum_x, 8), (moments.sum_y, 8), (moments.xmin, 2),
+            (moments.xmax, 2), (moments.ymin, 2), (moments.ymax, 2)]
+
+
+def _result_fields(m, fields):
+    """Each (value, bytes[, signed]) extended to its bytes, in order."""
+    out = []
+    for value, size, *is_signed in fields:
+        field = Signal(signed(8 * size) if is_signed else unsigned(8 * size))
+        m.d.comb += field.eq(value)
+        out.append(field)
+    assert sum(len(f) for f in out) == 8 * RESULT.size
+    return out

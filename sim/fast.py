@@ -1,0 +1,225 @@
+"""The fast model: the gateware top compiled by Verilator into a library, bytes in, bytes out.
+
+:class:`FastModel` has the golden device's interface (``feed(bytes) -> bytes``), so the ``sim``
+transport and the simulated USB device run the gateware where they would run the golden model.
+A small C++ harness (:data:`HARNESS`) clocks the model: it offers the next host byte every
+cycle, takes every record byte, and returns once the bytes are all taken and the device asks
+for more (nothing more can happen without input).
+
+The library is built once per gateware version and build parameters, into a cache folder
+(``~/.cache/lanner/fast/`` or ``$XDG_CACHE_HOME``), under a lock so parallel callers share it.
+"""
+
+import ctypes
+import fcntl
+import hashlib
+import os
+import subprocess
+from pathlib import Path
+
+from amaranth.back import verilog
+
+from ..golden.roi import MAX_ROI
+from ..golden.top import MAX_HEIGHT, MAX_WIDTH
+from .toolchain import tool_environ, verilator_root
+
+__all__ = ["FastModel", "ModelError", "build_library"]
+
+NAME = "lanner_top"
+MAX_CYCLES_PER_BYTE = 200_000       # more without taking a byte: the model hung
+
+HARNESS = r"""
+#include <vector>
+#include "verilated.h"
+#include "Vlanner_top.h"
+
+// Verilator escapes the double underscores of Amaranth's port names.
+#define I_VALID i___05Fvalid
+#define I_READY i___05Fready
+#define I_PAYLOAD i___05Fpayload
+#define O_VALID o___05Fvalid
+#define O_READY o___05Fready
+#define O_PAYLOAD o___05Fpayload
+
+struct Model {
+    VerilatedContext context;
+    Vlanner_top *top;
+    std::vector<unsigned char> out;
+    unsigned long long cycles = 0;
+};
+
+static void edge(Model *m) {
+    m->top->clk = 1;
+    m->top->eval();
+    m->top->clk = 0;
+    m->top->eval();
+    m->cycles++;
+}
+
+extern "C" {
+
+void *lanner_create(void) {
+    Model *m = new Model();
+    m->top = new Vlanner_top(&m->context);
+    m->top->clk = 0;
+    m->top->rst = 1;
+    m->top->I_VALID = 0;
+    m->top->O_READY = 1;
+    m->top->eval();
+    edge(m);
+    m->top->rst = 0;
+    m->top->eval();
+    return m;
+}
+
+void lanner_destroy(void *handle) {
+    Model *m = static_cast<Model *>(handle);
+    m->top->final();
+    delete m->top;
+    delete m;
+}
+
+/* Feed n bytes; returns how many were taken (n unless the model stalls for max_idle cycles). */
+long lanner_feed(void *handle, const unsigned char *data, long n, long max_idle) {
+    Model *m = static_cast<Model *>(handle);
+    Vlanner_top *top = m->top;
+    long taken = 0, idle = 0;
+    for (;;) {
+        top->I_VALID = taken < n;
+        top->I_PAYLOAD = taken < n ? data[taken] : 0;
+        top->O_READY = 1;
+        top->eval();
+        if (taken >= n && top->I_READY && !top->O_VALID)
+            return taken;
+        if (top->O_VALID)
+            m->out.push_back(top->O_PAYLOAD);
+        bool took = top->I_VALID && top->I_READY;
+        edge(m);
+        if (took) {
+            taken++;
+            idle = 0;
+        } else if (++idle > max_idle) {
+            return taken;
+        }
+    }
+}
+
+/* Move up to cap record bytes into out; returns how many. */
+long lanner_read(void *handle, unsigned char *out, long cap) {
+    Model *m = static_cast<Model *>(handle);
+    long count = (long)m->out.size() < cap ? (long)m->out.size() : cap;
+    for (long k = 0; k < count; k++)
+        out[k] = m->out[k];
+    m->out.erase(m->out.begin(), m->out.begin() + count);
+    return count;
+}
+
+unsigned long long lanner_cycles(void *handle) {
+    return static_cast<Model *>(handle)->cycles;
+}
+
+}
+"""
+
+
+class ModelError(RuntimeError):
+    """The fast model cannot be built or stopped working; one line for the user."""
+
+
+def _cache_root():
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "lanner" / "fast"
+
+
+def _run(command, cwd, log):
+    result = subprocess.run(command, cwd=cwd, env=tool_environ(), capture_output=True, text=True)
+    log.write_text(result.stdout + result.stderr)
+    if result.returncode != 0:
+        raise ModelError(f"building the fast model failed: {command[0]} exited with "
+                         f"{result.returncode} (log: {log})")
+
+
+def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15,
+                  cache=None):
+    """Build (or find built) the fast model's library for these build parameters; its path."""
+    from ..rtl.top import Top
+
+    source = verilog.convert(Top(max_width=max_width, max_height=max_height, max_roi=max_roi,
+                                 max_window=max_window), name=NAME, emit_src=False)
+    digest = hashlib.sha256((source + HARNESS).encode()).hexdigest()[:16]
+    folder = Path(cache or _cache_root()) / digest
+    library = folder / f"lib{NAME}.so"
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if library.is_file():
+            return library
+        (folder / f"{NAME}.v").write_text(source)
+        (folder / "harness.cpp").write_text(HARNESS)
+        jobs = str(max(1, min(os.cpu_count() or 1, 4)))
+        _run(["verilator", "--cc", f"{NAME}.v", "--top-module", NAME, "--Mdir", "obj",
+              "-O3", "--x-assign", "fast", "--x-initial", "fast", "--noassert", "-Wno-fatal",
+              "-Wno-WIDTHEXPAND", "-Wno-WIDTHTRUNC", "-Wno-WIDTH", "--build", "-j", jobs,
+              "-CFLAGS", "-fPIC -O2"], folder, folder / "verilator.log")
+        root = verilator_root()
+        partial = folder / f"lib{NAME}.so.partial"
+        _run(["c++", "-shared", "-fPIC", "-O2", "-std=c++17", "-I", "obj",
+              "-I", str(root / "include"), "-I", str(root / "include" / "vltstd"),
+              "harness.cpp", f"obj/libV{NAME}.a", "obj/libverilated.a", "-pthread",
+              "-o", str(partial)], folder, folder / "link.log")
+        partial.rename(library)
+    return library
+
+
+class FastModel:
+    """The gateware top in Verilator, driven from Python.
+
+    Parameters
+    ----------
+    max_width, max_height, max_roi, max_window : int
+        Build parameters, as for :class:`lanner.golden.top.Device`.
+    """
+
+    def __init__(self, max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI,
+                 max_window=15):
+        self.handle = None
+        path = build_library(max_width, max_height, max_roi, max_window)
+        self.lib = ctypes.CDLL(str(path))
+        self.lib.lanner_create.restype = ctypes.c_void_p
+        self.lib.lanner_destroy.argtypes = [ctypes.c_void_p]
+        self.lib.lanner_feed.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_long,
+                                         ctypes.c_long]
+        self.lib.lanner_feed.restype = ctypes.c_long
+        self.lib.lanner_read.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_long]
+        self.lib.lanner_read.restype = ctypes.c_long
+        self.lib.lanner_cycles.argtypes = [ctypes.c_void_p]
+        self.lib.lanner_cycles.restype = ctypes.c_ulonglong
+        self.handle = self.lib.lanner_create()
+
+    @property
+    def cycles(self):
+        """Clock cycles run so far."""
+        return self.lib.lanner_cycles(self.handle)
+
+    def feed(self, data):
+        """Consume host bytes; return the record bytes they complete."""
+        data = bytes(data)
+        taken = self.lib.lanner_feed(self.handle, data, len(data), MAX_CYCLES_PER_BYTE)
+        if taken != len(data):
+            raise ModelError(f"the simulated device stopped taking bytes after {taken} of "
+                             f"{len(data)}")
+        out = bytearray()
+        chunk = ctypes.create_string_buffer(1 << 16)
+        while True:
+            count = self.lib.lanner_read(self.handle, chunk, len(chunk))
+            if not count:
+                return bytes(out)
+            out += chunk.raw[:count]
+
+    def close(self):
+        if self.handle:
+            self.lib.lanner_destroy(self.handle)
+            self.handle = None
+
+    def __del__(self):
+        self.close()
