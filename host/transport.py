@@ -2,15 +2,17 @@
 
 A :class:`Transport` is a byte pipe to a device: :meth:`~Transport.write` host packets,
 :meth:`~Transport.read` whatever record bytes have arrived. ``golden`` runs the golden device
-(:class:`lanner.golden.top.Device`) in-process; ``usb`` is a board over pyusb
-(:mod:`lanner.host.usb`); ``sim`` (the Verilator model of the gateware top) is not built yet.
+(:class:`lanner.golden.top.Device`) in-process; ``sim`` runs the gateware top compiled by
+Verilator (:class:`lanner.sim.fast.FastModel`) in-process; ``usb`` is a board over pyusb
+(:mod:`lanner.host.usb`). ``sim`` and ``usb`` exchange the same bytes as ``golden``.
 """
 
 import abc
 
 from ..golden.top import Device
 
-__all__ = ["Transport", "GoldenTransport", "TransportError", "open_transport", "BACKENDS"]
+__all__ = ["Transport", "DeviceTransport", "GoldenTransport", "SimTransport", "TransportError",
+           "open_transport", "BACKENDS"]
 
 
 class TransportError(Exception):
@@ -38,11 +40,11 @@ class Transport(abc.ABC):
         self.close()
 
 
-class GoldenTransport(Transport):
-    """The golden device in-process: bytes in, bytes out, no waiting."""
+class DeviceTransport(Transport):
+    """A device model in-process (anything with ``feed(bytes) -> bytes``): no waiting."""
 
-    def __init__(self, **build):
-        self.device = Device(**build)
+    def __init__(self, device):
+        self.device = device
         self.pending = bytearray()
 
     def write(self, data):
@@ -54,16 +56,44 @@ class GoldenTransport(Transport):
         return data
 
 
+class GoldenTransport(DeviceTransport):
+    """The golden device (build parameters as for :class:`~lanner.golden.top.Device`)."""
+
+    def __init__(self, **build):
+        super().__init__(Device(**build))
+
+
+class SimTransport(DeviceTransport):
+    """The gateware top in Verilator; the first use of a build compiles it (a few minutes)."""
+
+    def __init__(self, **build):
+        from ..sim.fast import FastModel, ModelError
+        try:
+            super().__init__(FastModel(**build))
+        except ModelError as error:
+            raise TransportError(str(error)) from None
+
+    def write(self, data):
+        from ..sim.fast import ModelError
+        try:
+            super().write(data)
+        except ModelError as error:
+            raise TransportError(str(error)) from None
+
+    def close(self):
+        self.device.close()
+
+
 def _usb():
     from .usb import UsbTransport
     return UsbTransport()
 
 
-BACKENDS = {"golden": GoldenTransport, "usb": _usb}
+BACKENDS = {"golden": GoldenTransport, "sim": SimTransport, "usb": _usb}
 
 
 def open_transport(backend):
     """The transport of a ``--backend`` name, with the build's default parameters."""
     if backend not in BACKENDS:
-        raise TransportError(f"the {backend} backend is not built yet; use --backend golden or usb")
+        raise TransportError(f"no {backend} backend; use one of {', '.join(BACKENDS)}")
     return BACKENDS[backend]()

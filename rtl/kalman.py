@@ -118,7 +118,6 @@ class KalmanFilter(wiring.Component):
         mul_a = Signal(signed(WORD + 1))
         mul_b = Signal(signed(WORD + 1))
         product = Signal(signed(2 * WORD + 2))
-        m.d.sync += product.eq(mul_a * mul_b)
         step = Signal(range(len(_PRODUCTS)))
         phase = Signal(2)       # 0 operands, 1 product, 2 use
 
@@ -192,7 +191,8 @@ class KalmanFilter(wiring.Component):
                             with m.If(phase == 0):
                                 m.d.sync += [mul_a.eq(src_a), mul_b.eq(src_b), phase.eq(1)]
                             with m.Elif(phase == 1):
-                                m.d.sync += phase.eq(2)
+                                # Only here: a simulator need not multiply every cycle.
+                                m.d.sync += [product.eq(mul_a * mul_b), phase.eq(2)]
                             with m.Else():
                                 term = _round_shift(product, shift)
                                 if dest in ("k0", "k1"):

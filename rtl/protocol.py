@@ -13,7 +13,8 @@ from amaranth.hdl import *
 from amaranth.lib import data, enum, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..golden.protocol import CONFIG, END, HEADER, MAGIC, RESULT, TRAILER, Error, PacketType, RecordType
+from ..golden.protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, RECORD_HEADER, RESULT,
+                               TRAILER, Error, PacketType, RecordType)
 from ..golden.top import NO_SEQ
 from .gray import gray
 from .stream import pixel_layout
@@ -394,34 +395,39 @@ class RecordEncoder(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         request = self.i.p
-        magic = Signal(32)
-        length = Signal(16)
-        payload = Signal(8 * RESULT.size)
-        with m.Switch(request.kind):
-            with m.Case(RecordKind.RESULT):
-                m.d.comb += [magic.eq(_le(RecordType.RESULT.value)), length.eq(RESULT.size),
-                             payload.eq(self.result)]
-            with m.Case(RecordKind.ACK):
-                m.d.comb += [magic.eq(_le(RecordType.ACK.value)), length.eq(0)]
-            with m.Default():
-                m.d.comb += [magic.eq(_le(RecordType.ERROR.value)), length.eq(5),
-                             payload.eq(Cat(request.code, request.detail))]
-        body = Cat(magic, request.seq, length, payload)
-        index = Signal(range(8 + RESULT.size + 2))
-        crc = Signal(16, init=0xFFFF)
-        in_body = index < 8 + length
-        value = Mux(in_body, body.word_select(index, 8),
-                    Mux(index == 8 + length, crc[:8], crc[8:]))
-        last = index == 8 + length + 1
+        # The record is latched whole when it starts, then shifted out a byte at a time.
+        body = Signal(8 * (RECORD_HEADER.size + RESULT.size))
+        total = Signal(range(RECORD_HEADER.size + RESULT.size + 1))      # body bytes
+        index = Signal(range(RECORD_HEADER.size + RESULT.size + 3))
+        busy = Signal()
+        crc = Signal(16)
+        with m.If(~busy & self.i.valid):
+            with m.Switch(request.kind):
+                with m.Case(RecordKind.RESULT):
+                    m.d.sync += [body.eq(Cat(_le(RecordType.RESULT.value), request.seq,
+                                             C(RESULT.size, 16), self.result)),
+                                 total.eq(RECORD_HEADER.size + RESULT.size)]
+                with m.Case(RecordKind.ACK):
+                    m.d.sync += [body.eq(Cat(_le(RecordType.ACK.value), request.seq, C(0, 16))),
+                                 total.eq(RECORD_HEADER.size)]
+                with m.Default():
+                    m.d.sync += [body.eq(Cat(_le(RecordType.ERROR.value), request.seq,
+                                             C(ERROR_PAYLOAD.size, 16), request.code,
+                                             request.detail)),
+                                 total.eq(RECORD_HEADER.size + ERROR_PAYLOAD.size)]
+            m.d.sync += [busy.eq(1), index.eq(0), crc.eq(0xFFFF)]
+        in_body = index < total
+        value = Mux(in_body, body[:8], Mux(index == total, crc[:8], crc[8:]))
+        last = index == total + 1
         m.d.comb += [
-            self.o.valid.eq(self.i.valid),
+            self.o.valid.eq(busy),
             self.o.payload.eq(value),
-            self.i.ready.eq(self.o.ready & last),
+            self.i.ready.eq(busy & self.o.ready & last),
         ]
         with m.If(self.o.valid & self.o.ready):
-            m.d.sync += index.eq(Mux(last, 0, index + 1))
+            m.d.sync += index.eq(index + 1)
             with m.If(in_body):
-                m.d.sync += crc.eq(crc16_byte(crc, value))
+                m.d.sync += [crc.eq(crc16_byte(crc, value)), body.eq(body >> 8)]
             with m.If(last):
-                m.d.sync += crc.eq(0xFFFF)
+                m.d.sync += busy.eq(0)
         return m

@@ -98,6 +98,7 @@ class _State(enum.Enum, shape=4):
     BLOB_WAIT = 9
     RECORD = 10
     RESTART = 11
+    ASSEMBLE = 12
 
 
 class Top(wiring.Component):
@@ -280,7 +281,9 @@ class Top(wiring.Component):
             next_window.w.eq(2 * half + 1), next_window.h.eq(2 * half + 1),
         ]
 
-        m.d.comb += encoder.result.eq(Cat(*_result_fields(m, [
+        result = Signal(8 * RESULT.size)
+        m.d.comb += encoder.result.eq(result)
+        record = _result(m, [
             (frame, 4), (status, 1), (flags, 1), *_moments(global_moments), *_moments(blob),
             (sky, 2), (stored.x, 2), (stored.y, 2), (stored.w, 2), (stored.h, 2), (passes, 1),
             *_moments(silhouette), (measured, 1), (detected, 1),
@@ -288,7 +291,7 @@ class Top(wiring.Component):
             (Mux(detected, wing, 0), 4, True),
             (prediction.x, 4, True), (prediction.y, 4, True), (prediction.wing, 4, True),
             (prediction.var_x, 4), (prediction.var_y, 4), (prediction.var_wing, 4),
-            (prediction.status, 1), (prediction.misses, 1), (prediction.saturated, 1)])))
+            (prediction.status, 1), (prediction.misses, 1), (prediction.saturated, 1)])
 
         event = decoder.events
         request = encoder.i
@@ -378,7 +381,7 @@ class Top(wiring.Component):
                         span.eq(Mux(prediction.wing + half_px < 0, 0,
                                     (prediction.wing + half_px) >> F_POS)),
                     ]
-                    m.next = _State.RECORD
+                    m.next = _State.ASSEMBLE
                 with m.Elif(blob.count != 0):
                     m.d.comb += [divider.start.eq(1),
                                  divider.numerator.eq((blob.sum_x << 1) + blob.count),
@@ -386,7 +389,7 @@ class Top(wiring.Component):
                     m.d.sync += span.eq(blob.xmax - blob.xmin + 1)
                     m.next = _State.BLOB_Y
                 with m.Else():
-                    m.next = _State.RECORD          # no ROI
+                    m.next = _State.ASSEMBLE        # no ROI
             with m.State(_State.BLOB_Y):
                 with m.If(~divider.busy):
                     m.d.sync += centre_x.eq(divider.quotient)
@@ -397,7 +400,11 @@ class Top(wiring.Component):
             with m.State(_State.BLOB_WAIT):
                 with m.If(~divider.busy):
                     m.d.sync += centre_y.eq(divider.quotient)
-                    m.next = _State.RECORD
+                    m.next = _State.ASSEMBLE
+
+            with m.State(_State.ASSEMBLE):
+                m.d.sync += result.eq(record)
+                m.next = _State.RECORD
 
             with m.State(_State.RECORD):
                 m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.RESULT),
@@ -420,12 +427,19 @@ def _moments(moments):
             (moments.xmax, 2), (moments.ymin, 2), (moments.ymax, 2)]
 
 
-def _result_fields(m, fields):
-    """Each (value, bytes[, signed]) extended to its bytes, in order."""
+def _result(m, fields):
+    """The RESULT payload: each (value, bytes[, signed]) extended to its bytes, in order.
+
+    Plain expressions, no signals: evaluated only where they are latched.
+    """
     out = []
     for value, size, *is_signed in fields:
-        field = Signal(signed(8 * size) if is_signed else unsigned(8 * size))
-        m.d.comb += field.eq(value)
-        out.append(field)
+        value = Value.cast(value)
+        bits = 8 * size
+        if len(value) >= bits:
+            out.append(value[:bits])
+        else:
+            fill = value[-1] if is_signed else C(0, 1)
+            out.append(Cat(value, fill.replicate(bits - len(value))))
     assert sum(len(f) for f in out) == 8 * RESULT.size
-    return out
+    return Cat(*out)

@@ -18,6 +18,9 @@ import subprocess
 from pathlib import Path
 
 from amaranth.back import verilog
+from amaranth.hdl import ClockDomain, Module
+from amaranth.lib import fifo, stream, wiring
+from amaranth.lib.wiring import In, Out
 
 from ..golden.roi import MAX_ROI
 from ..golden.top import MAX_HEIGHT, MAX_WIDTH
@@ -28,6 +31,41 @@ __all__ = ["FastModel", "ModelError", "build_library"]
 NAME = "lanner_top"
 MAX_CYCLES_PER_BYTE = 200_000       # more without taking a byte: the model hung
 
+class _FastTop(wiring.Component):
+    """The top as the fast model needs it.
+
+    Verilator re-evaluates, on every ``eval``, all logic that a top-level input reaches. So
+    the host's bytes enter through a small FIFO, the record output is always taken (no
+    ``ready`` input), and there is no reset input (registers start at their initial values):
+    then almost no logic depends on an input. ``hungry``: everything taken has been processed
+    and the top asks for more.
+    """
+
+    def __init__(self, **build):
+        self._build = build
+        super().__init__({"clk": In(1), "i": In(stream.Signature(8)), "o_valid": Out(1),
+                          "o_payload": Out(8), "hungry": Out(1)})
+
+    def elaborate(self, platform):
+        from ..rtl.top import Top
+
+        m = Module()
+        m.domains.sync = sync = ClockDomain(reset_less=True)
+        m.d.comb += sync.clk.eq(self.clk)
+        m.submodules.top = top = Top(**self._build)
+        m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=4)
+        m.d.comb += [
+            queue.w_data.eq(self.i.payload), queue.w_en.eq(self.i.valid),
+            self.i.ready.eq(queue.w_rdy),
+            top.i.payload.eq(queue.r_data), top.i.valid.eq(queue.r_rdy),
+            queue.r_en.eq(top.i.ready),
+            self.hungry.eq(~queue.r_rdy & (queue.level == 0) & top.i.ready),
+            top.o.ready.eq(1),
+            self.o_valid.eq(top.o.valid), self.o_payload.eq(top.o.payload),
+        ]
+        return m
+
+
 HARNESS = r"""
 #include <vector>
 #include "verilated.h"
@@ -37,9 +75,8 @@ HARNESS = r"""
 #define I_VALID i___05Fvalid
 #define I_READY i___05Fready
 #define I_PAYLOAD i___05Fpayload
-#define O_VALID o___05Fvalid
-#define O_READY o___05Fready
-#define O_PAYLOAD o___05Fpayload
+#define O_VALID o_valid
+#define O_PAYLOAD o_payload
 
 struct Model {
     VerilatedContext context;
@@ -62,12 +99,7 @@ void *lanner_create(void) {
     Model *m = new Model();
     m->top = new Vlanner_top(&m->context);
     m->top->clk = 0;
-    m->top->rst = 1;
     m->top->I_VALID = 0;
-    m->top->O_READY = 1;
-    m->top->eval();
-    edge(m);
-    m->top->rst = 0;
     m->top->eval();
     return m;
 }
@@ -79,21 +111,21 @@ void lanner_destroy(void *handle) {
     delete m;
 }
 
-/* Feed n bytes; returns how many were taken (n unless the model stalls for max_idle cycles). */
+/* Feed n bytes; returns how many were taken (fewer if the model stalls for max_idle cycles).
+   The wrapper's outputs do not depend on its inputs within a cycle, so each cycle needs only
+   the two clock edges' evaluations (Verilator evaluates all input logic on every eval). */
 long lanner_feed(void *handle, const unsigned char *data, long n, long max_idle) {
     Model *m = static_cast<Model *>(handle);
     Vlanner_top *top = m->top;
     long taken = 0, idle = 0;
     for (;;) {
-        top->I_VALID = taken < n;
-        top->I_PAYLOAD = taken < n ? data[taken] : 0;
-        top->O_READY = 1;
-        top->eval();
-        if (taken >= n && top->I_READY && !top->O_VALID)
+        if (taken >= n && top->hungry && !top->O_VALID)
             return taken;
         if (top->O_VALID)
             m->out.push_back(top->O_PAYLOAD);
-        bool took = top->I_VALID && top->I_READY;
+        bool took = taken < n && top->I_READY;
+        top->I_VALID = taken < n;
+        top->I_PAYLOAD = taken < n ? data[taken] : 0;
         edge(m);
         if (took) {
             taken++;
@@ -142,10 +174,9 @@ def _run(command, cwd, log):
 def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15,
                   cache=None):
     """Build (or find built) the fast model's library for these build parameters; its path."""
-    from ..rtl.top import Top
-
-    source = verilog.convert(Top(max_width=max_width, max_height=max_height, max_roi=max_roi,
-                                 max_window=max_window), name=NAME, emit_src=False)
+    source = verilog.convert(_FastTop(max_width=max_width, max_height=max_height,
+                                      max_roi=max_roi, max_window=max_window),
+                             name=NAME, emit_src=False)
     digest = hashlib.sha256((source + HARNESS).encode()).hexdigest()[:16]
     folder = Path(cache or _cache_root()) / digest
     library = folder / f"lib{NAME}.so"
@@ -160,7 +191,8 @@ def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, m
         _run(["verilator", "--cc", f"{NAME}.v", "--top-module", NAME, "--Mdir", "obj",
               "-O3", "--x-assign", "fast", "--x-initial", "fast", "--noassert", "-Wno-fatal",
               "-Wno-WIDTHEXPAND", "-Wno-WIDTHTRUNC", "-Wno-WIDTH", "--build", "-j", jobs,
-              "-CFLAGS", "-fPIC -O2"], folder, folder / "verilator.log")
+              "-CFLAGS", "-fPIC", "-MAKEFLAGS", "OPT_FAST=-O2 OPT_GLOBAL=-O2"],
+             folder, folder / "verilator.log")
         root = verilator_root()
         partial = folder / f"lib{NAME}.so.partial"
         _run(["c++", "-shared", "-fPIC", "-O2", "-std=c++17", "-I", "obj",
@@ -223,3 +255,34 @@ class FastModel:
 
     def __del__(self):
         self.close()
+
+
+def first_difference(expected, got):
+    """Where two device byte streams first differ, in words (record, frame, field), or None."""
+    from ..golden.protocol import RECORD_HEADER, RESULT, RecordType, decode_record
+
+    def records(data):
+        found, offset = [], 0
+        while offset + RECORD_HEADER.size <= len(data):
+            magic, seq, length = RECORD_HEADER.unpack_from(data, offset)
+            end = offset + RECORD_HEADER.size + length + 2
+            found.append((magic, seq, bytes(data[offset + RECORD_HEADER.size:end - 2]),
+                          bytes(data[offset:end])))
+            offset = end
+        return found
+
+    if expected == got:
+        return None
+    want, have = records(expected), records(got)
+    for n, (a, b) in enumerate(zip(want, have)):
+        if a == b:
+            continue
+        where = f"record {n} (packet {a[1]})"
+        if a[0] == b[0] == RecordType.RESULT.value and len(a[2]) == len(b[2]) == RESULT.size:
+            x, y = decode_record(a[2]), decode_record(b[2])
+            for field in x._fields:
+                if getattr(x, field) != getattr(y, field):
+                    return (f"{where}, frame {x.frame}, field {field}: expected "
+                            f"{getattr(x, field)}, got {getattr(y, field)}")
+        return f"{where}: expected {a[3].hex()}, got {b[3].hex()}"
+    return f"{len(want)} records expected, {len(have)} received"

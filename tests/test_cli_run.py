@@ -96,10 +96,13 @@ def test_run_rejects_a_folder_of_mixed_sizes(tmp_path):
     assert result.returncode == 1 and "differs from the first frame" in result.stderr
 
 
-def test_run_backends_not_built_yet_say_so(frame_folder, tmp_path):
+def test_run_sim_and_golden_give_identical_results(frame_folder, tmp_path):
     folder, _ = frame_folder
-    result = lanner("run", folder, "--backend", "sim", "--out", tmp_path / "r.jsonl")
-    assert result.returncode == 2 and "not built yet" in result.stderr
+    for backend in ("golden", "sim"):
+        assert main(["run", str(folder), "--backend", backend, "--hfov", "60",
+                     "--out", str(tmp_path / f"{backend}.jsonl")]) == 0
+    assert (tmp_path / "sim.jsonl").read_text() == (tmp_path / "golden.jsonl").read_text()
+    assert any(r["detected"] for r in read_results(tmp_path / "sim.jsonl"))
 
 
 def test_run_on_a_scene_folder_adds_the_threat(tmp_path):

@@ -200,8 +200,8 @@ def test_session_reports_rejections_and_silence():
             return bytes(data)
     with pytest.raises(ProtocolError, match="failed its CRC"):
         Session(Corrupting()).configure()
-    with pytest.raises(TransportError, match="not built yet"):
-        open_transport("sim")
+    with pytest.raises(TransportError, match="no tape backend"):
+        open_transport("tape")
 
 
 def test_header_layout_is_fixed():

@@ -1,0 +1,86 @@
+"""The gateware top (Verilator fast model, the default build) against the golden device, byte
+for byte: rendered encounters at every cloud level, real frames, damaged streams."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from lanner.golden.protocol import HEADER, PacketType, frame_packet, packet
+from lanner.golden.top import Device
+from lanner.host.scene import CLOUDS, ENCOUNTERS, Camera, render_sequence
+from lanner.sim.fast import FastModel, first_difference
+from packet_streams import packet_stream
+
+ASSET = Path(__file__).resolve().parents[1] / "host" / "assets" / "V_AIRPLANE_012_f100.png"
+CLIPS = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "halmstad" / "dev" / "clips"
+
+
+@pytest.fixture
+def model():
+    # A fresh device per test (the library is built once and cached).
+    model = FastModel()
+    yield model
+    model.close()
+
+
+def check(model, data):
+    """Feed ``data`` to a fresh golden device and to the model; their bytes must be equal."""
+    golden = Device().feed(data)
+    got = model.feed(data)
+    difference = first_difference(golden, got)
+    assert difference is None, difference
+    return golden
+
+
+@pytest.mark.parametrize("clouds", CLOUDS)
+def test_rendered_encounter(model, clouds):
+    camera = Camera(640, 360, 60.0)
+    frames = [bgr for bgr, _ in render_sequence(ENCOUNTERS["head-on"], camera, frames=40, fps=5.0,
+                                                clouds=clouds, seed=3)]
+    # Gray and colour packets both.
+    data = b"".join(frame_packet(f if n % 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
+                    for n, f in enumerate(frames))
+    check(model, data)
+
+
+def test_bundled_real_frame(model):
+    frame = cv2.imread(str(ASSET), cv2.IMREAD_GRAYSCALE)
+    # The aircraft drifting a few pixels per frame over the real sky.
+    frames = [np.roll(frame, (n // 2, n), axis=(0, 1)) for n in range(8)]
+    check(model, b"".join(frame_packet(f, n) for n, f in enumerate(frames)))
+
+
+@pytest.mark.skipif(not CLIPS.is_dir(), reason="no ../shared real data beside the checkout")
+@pytest.mark.parametrize("clip", [0, 7])
+def test_real_clip(model, clip):
+    path = sorted(CLIPS.glob("*.mp4"))[clip]
+    video = cv2.VideoCapture(str(path))
+    frames = []
+    while len(frames) < 25:
+        ok, frame = video.read()
+        if not ok:
+            break
+        frames.append(frame)
+    video.release()
+    assert frames, path
+    check(model, b"".join(frame_packet(f, n) for n, f in enumerate(frames)))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_damaged_streams(model, seed):
+    data, _ = packet_stream(seed, count=40, max_side=40)
+    check(model, data)
+
+
+def test_oversize_truncated_and_corrupt(model):
+    frame = np.random.default_rng(0).integers(0, 256, (50, 70), dtype=np.uint8)
+    good = frame_packet(frame, 1)
+    corrupt_header = bytearray(good)
+    corrupt_header[HEADER.size - 1] ^= 0xFF
+    wrong_crc = bytearray(good)
+    wrong_crc[-1] ^= 0x55
+    data = (good + bytes(corrupt_header) + bytes(wrong_crc) + good[:len(good) // 2]
+            + packet(PacketType.FRAME, bytes(2305 * 2), 5, 2305, 2) + good)
+    check(model, data)
