@@ -171,20 +171,35 @@ def _run(command, cwd, log):
                          f"{result.returncode} (log: {log})")
 
 
+def _digest(params):
+    """A key for a build: the gateware's sources (and the golden constants they use), this
+    harness, Amaranth's version and the build parameters; cheaper than converting the top."""
+    import amaranth
+
+    from .. import golden, rtl
+    key = hashlib.sha256(repr((params, amaranth.__version__)).encode())
+    for package in (rtl, golden):
+        for source in sorted(Path(package.__file__).parent.glob("*.py")):
+            key.update(source.name.encode() + source.read_bytes())
+    key.update(Path(__file__).read_bytes())
+    return key.hexdigest()[:16]
+
+
 def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15,
                   cache=None):
     """Build (or find built) the fast model's library for these build parameters; its path."""
-    source = verilog.convert(_FastTop(max_width=max_width, max_height=max_height,
-                                      max_roi=max_roi, max_window=max_window),
-                             name=NAME, emit_src=False)
-    digest = hashlib.sha256((source + HARNESS).encode()).hexdigest()[:16]
-    folder = Path(cache or _cache_root()) / digest
+    params = dict(max_width=max_width, max_height=max_height, max_roi=max_roi,
+                  max_window=max_window)
+    folder = Path(cache or _cache_root()) / _digest(params)
     library = folder / f"lib{NAME}.so"
+    if library.is_file():
+        return library
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if library.is_file():
             return library
+        source = verilog.convert(_FastTop(**params), name=NAME, emit_src=False)
         (folder / f"{NAME}.v").write_text(source)
         (folder / "harness.cpp").write_text(HARNESS)
         jobs = str(max(1, min(os.cpu_count() or 1, 4)))

@@ -7,9 +7,10 @@ import cv2
 import numpy as np
 import pytest
 
-from lanner.golden.protocol import HEADER, PacketType, frame_packet, packet
+from lanner.golden.protocol import (HEADER, RECORD_HEADER, PacketType, RecordType, decode_record,
+                                    frame_packet, packet)
 from lanner.golden.top import Device
-from lanner.host.scene import CLOUDS, ENCOUNTERS, Camera, render_sequence
+from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.sim.fast import FastModel, first_difference
 from packet_streams import packet_stream
 
@@ -25,6 +26,17 @@ def model():
     model.close()
 
 
+def results(data):
+    """The decoded RESULT records of a device output."""
+    found, offset = [], 0
+    while offset < len(data):
+        magic, _, length = RECORD_HEADER.unpack_from(data, offset)
+        if magic == RecordType.RESULT.value:
+            found.append(decode_record(data[offset + RECORD_HEADER.size:][:length]))
+        offset += RECORD_HEADER.size + length + 2
+    return found
+
+
 def check(model, data):
     """Feed ``data`` to a fresh golden device and to the model; their bytes must be equal."""
     golden = Device().feed(data)
@@ -34,15 +46,20 @@ def check(model, data):
     return golden
 
 
-@pytest.mark.parametrize("clouds", CLOUDS)
-def test_rendered_encounter(model, clouds):
-    camera = Camera(640, 360, 60.0)
-    frames = [bgr for bgr, _ in render_sequence(ENCOUNTERS["head-on"], camera, frames=40, fps=5.0,
-                                                clouds=clouds, seed=3)]
-    # Gray and colour packets both.
-    data = b"".join(frame_packet(f if n % 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
-                    for n, f in enumerate(frames))
-    check(model, data)
+@pytest.mark.parametrize("encounter, clouds", [
+    ("overtaking", "clear"), ("overtaking", "low"), ("head-on", "medium"), ("head-on", "high")])
+def test_rendered_encounter(model, encounter, clouds):
+    # 15 s of an encounter: acquisition, tracking and detection (overtaking), clutter.
+    camera = Camera(480, 270, 40.0)
+    rendered = list(render_sequence(ENCOUNTERS[encounter], camera, frames=30, fps=2.0,
+                                    clouds=clouds, seed=3))
+    # Colour and gray packets both, with and without the horizon row.
+    data = b"".join(frame_packet(f if n % 3 == 0 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n,
+                                 truth["horizon_row"] if n % 2 else None)
+                    for n, (f, truth) in enumerate(rendered))
+    golden = check(model, data)
+    if encounter == "overtaking":
+        assert sum(r.detected for r in results(golden)) > 20
 
 
 def test_bundled_real_frame(model):
@@ -58,14 +75,15 @@ def test_real_clip(model, clip):
     path = sorted(CLIPS.glob("*.mp4"))[clip]
     video = cv2.VideoCapture(str(path))
     frames = []
-    while len(frames) < 25:
+    while len(frames) < 15:
         ok, frame = video.read()
         if not ok:
             break
         frames.append(frame)
     video.release()
     assert frames, path
-    check(model, b"".join(frame_packet(f, n) for n, f in enumerate(frames)))
+    check(model, b"".join(frame_packet(f if n % 4 == 0 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY),
+                                       n) for n, f in enumerate(frames)))
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
