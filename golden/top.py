@@ -28,11 +28,17 @@ from .protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, TRAILER, Error
 from .roi import MAX_ROI
 from .system import Config, System
 
-__all__ = ["Device", "MAX_WIDTH", "MAX_HEIGHT"]
+__all__ = ["Device", "MAX_WIDTH", "MAX_HEIGHT", "power_on_config"]
 
 MAX_WIDTH = 2304
 MAX_HEIGHT = 2304
 NO_SEQ = 0xFFFF                     # errors not tied to a packet
+
+
+def power_on_config(max_window):
+    """The configuration a device starts with: the defaults, windows cut to the build's."""
+    defaults = Config()
+    return defaults._replace(k_g=min(defaults.k_g, max_window), k_r=min(defaults.k_r, max_window))
 
 
 class Device:
@@ -52,7 +58,7 @@ class Device:
         self.max_height = _check.positive(max_height, "max_height")
         self.max_roi = _check.positive(max_roi, "max_roi")
         self.max_window = _check.window_size(max_window, "max_window")
-        self.config = Config()
+        self.config = power_on_config(self.max_window)
         self.system = System(self.config, max_roi)
         self.buffer = bytearray()
         self.skipped = 0            # bytes dropped while hunting, not yet reported

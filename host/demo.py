@@ -3,14 +3,15 @@
 1. The first operator of the detector on the bundled real 640×512 sky frame with an aircraft:
    the golden adaptive threshold in NumPy and the gateware kernel compiled by Verilator, streamed
    through cocotb under backpressure. Both must agree bit for bit.
-2. A built-in head-on encounter (rendered, clear sky) through the golden device over the frame
-   protocol and the SARSE estimator: the track, range, time to closest approach and the alert,
-   an annotated video and a plot. (Running it through the simulated gateware top, and checking
-   the two agree, comes with the gateware top.)
+2. A built-in head-on encounter (rendered, clear sky) over the frame protocol through the golden
+   device and, at the same time, through the gateware top compiled by Verilator (the ``sim``
+   backend); their records must be equal. The records then go through the SARSE estimator: the
+   track, range, time to closest approach and the alert, an annotated video and a plot.
 """
 
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -120,6 +121,7 @@ def run_demo(out_dir, log=print):
             f"({blobs} blobs in the frame, most of them ground clutter below the horizon)")
     _montage(bgr, got, blob, out_dir / "threshold.png")
     summary["encounter"] = _encounter(out_dir, log)
+    summary["agree"] = agree and summary["encounter"]["agree"]
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     log(f"wrote {out_dir / 'threshold.png'}, {out_dir / 'encounter.mp4'}, "
         f"{out_dir / 'threat.png'} and {out_dir / 'summary.json'}")
@@ -137,22 +139,46 @@ def _encounter(out_dir, log):
     from .annotate import VideoAnnotator
     from .estimate import ThreatEstimator, ownship_of
     from .scene import ENCOUNTERS, Camera, render_sequence
-    from .session import Session
-    from .transport import GoldenTransport
+    from .session import ProtocolError, Session
+    from .transport import GoldenTransport, SimTransport, TransportError
 
     camera = Camera()
     log(f"encounter: {ENCOUNTER}, {camera.width}x{camera.height} at {camera.hfov:g} deg, "
-        f"{FRAMES} frames at {FPS:g} frames/s, clear sky; golden device over the frame protocol")
+        f"{FRAMES} frames at {FPS:g} frames/s, clear sky; over the frame protocol through the "
+        f"golden device and the gateware top in Verilator (its first build takes a few minutes)")
     rendered = list(render_sequence(ENCOUNTERS[ENCOUNTER], camera, FRAMES, FPS, "clear", seed=0))
-    session = Session(GoldenTransport(max_width=camera.width, max_height=camera.height))
-    session.configure()
+    frames = [cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) for image, _ in rendered]
+    horizons = [truth["horizon_row"] for _, truth in rendered]
+
+    def records(transport):
+        with transport:
+            session = Session(transport)
+            session.configure()
+            return list(session.run(frames, horizons))
+
+    started = time.monotonic()
+    try:
+        with ThreadPoolExecutor(1) as pool:     # the model runs outside the GIL, beside golden
+            simulated = pool.submit(lambda: records(SimTransport()))
+            golden = records(GoldenTransport())
+            gateware = simulated.result()
+    except (TransportError, ProtocolError) as error:
+        raise DemoError(f"encounter: {error}") from None
+    agree = gateware == golden
+    if agree:
+        log(f"agreement: golden and gateware records equal for all {FRAMES} frames "
+            f"({time.monotonic() - started:.0f} s)")
+    else:
+        n = next(n for n, (a, b) in enumerate(zip(golden, gateware)) if a != b)
+        field = next(f for f in golden[n]._fields
+                     if getattr(golden[n], f) != getattr(gateware[n], f))
+        log(f"DISAGREEMENT: frame {n}, field {field}: expected {getattr(golden[n], field)}, "
+            f"got {getattr(gateware[n], field)}")
     threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), FPS)
     video = VideoAnnotator(out_dir / "encounter.mp4", FPS)
     track, first, alert = [], None, None
     try:
-        results = session.run((image for image, _ in rendered),
-                              (truth["horizon_row"] for _, truth in rendered))
-        for (image, truth), result in zip(rendered, results):
+        for (image, truth), result in zip(rendered, golden):
             record = result.as_json()
             record.update(threat.step(record, ownship_of(truth)))
             video.add(image, record)
@@ -186,7 +212,8 @@ def _encounter(out_dir, log):
             + (f"; alert at {alert['range_true_m']:.0f} m, {alert['tcpa_true_s']:.1f} s before "
                f"closest approach" if alert else "; no alert"))
     _plot_track(track, out_dir / "threat.png")
-    return {"name": ENCOUNTER, "frames": FRAMES, "fps": FPS, "first_detection": first,
+    return {"name": ENCOUNTER, "frames": FRAMES, "fps": FPS, "agree": agree,
+            "first_detection": first,
             "first_alert": alert, "track": track}
 
 

@@ -20,7 +20,8 @@ from amaranth.utils import bits_for
 
 from ..golden.kalman import F_POS
 from ..golden.protocol import RESULT, Error, NO_HORIZON, encode_config
-from ..golden.system import Config, Flags
+from ..golden.system import Flags
+from ..golden.top import power_on_config
 from .blobs import Blobs, SkyLimit
 from .centroid import Centroid, moments_layout
 from .kalman import KalmanFilter
@@ -34,9 +35,9 @@ from .window import check_positive, check_window_size
 __all__ = ["Top", "Divider"]
 
 
-def _default_config():
+def _power_on(max_window):
     """The golden device's power-on configuration, field by field as the decoder shows it."""
-    raw = int.from_bytes(encode_config(Config()), "little")
+    raw = int.from_bytes(encode_config(power_on_config(max_window)), "little")
     fields = {}
     for name, field in config_layout:
         shape = Shape.cast(field.shape)
@@ -171,7 +172,7 @@ class Top(wiring.Component):
         m.d.comb += segment.silhouette.ready.eq(1)
 
         # --- configuration and the state a good frame commits ------------------------------------
-        cfg = Signal(config_layout, init=_default_config())
+        cfg = Signal(config_layout, init=_power_on(self._max_window))
         frame = Signal(32)
         window = Signal(windows)                # the ROI fixed for the next frame
         tracking = Signal()
