@@ -4,8 +4,8 @@
 and talks to it exactly as to libusb, so :class:`lanner.host.usb.UsbTransport` runs its real
 pyusb code path without hardware. Descriptors come from the gateware's own descriptor code
 (:func:`lanner.rtl.usb.descriptors`); bulk OUT bytes go into a device model (anything with
-``feed(bytes) -> bytes``, such as :class:`lanner.golden.top.Device`) and its record bytes come
-back on bulk IN.
+``feed(bytes) -> bytes``: the gateware top's fast Verilator model by default, or
+:class:`lanner.golden.top.Device`) and its record bytes come back on bulk IN.
 
 Faults a host must survive: :meth:`~SimulatedBackend.unplug` (every later call fails with
 ``ENODEV``, as libusb does for a vanished device) and :meth:`~SimulatedBackend.hang` (the device
@@ -21,8 +21,8 @@ import usb.backend
 import usb.core
 import usb.util
 
-from ..golden.top import Device
 from ..rtl.usb import descriptors
+from .fast import FastModel
 
 __all__ = ["SimulatedBackend"]
 
@@ -60,7 +60,8 @@ class SimulatedBackend(usb.backend.IBackend):
     Parameters
     ----------
     device : object with ``feed(bytes) -> bytes``, optional
-        The device model behind the endpoints; a golden device by default.
+        The device model behind the endpoints; the gateware top in Verilator
+        (:class:`lanner.sim.fast.FastModel`) by default.
     present : bool
         Whether the device is on the bus at all.
     serial : str, optional
@@ -69,7 +70,7 @@ class SimulatedBackend(usb.backend.IBackend):
 
     def __init__(self, device=None, present=True, serial=None):
         super().__init__()
-        self.device = device if device is not None else Device()
+        self.device = device if device is not None else FastModel()
         self.present = present
         self.collection = descriptors(serial)
         self.raw = {(int(kind), index): bytes(blob) for kind, index, blob in self.collection}

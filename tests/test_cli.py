@@ -37,7 +37,8 @@ def test_bench_prints_one_json_object(capsys):
     figures = json.loads(capsys.readouterr().out)
     assert figures["frame"] == {"width": 2200, "height": 1100}
     assert figures["golden_frames_per_s"] > 0 and figures["opencv_frames_per_s"] > 0
-    assert figures["sim_mpix_per_s"] is None and "sim_mpix_per_s" in figures["not_measured"]
+    assert figures["sim_mpix_per_s"] > 0 and figures["cocotb_mpix_per_s"] > 0
+    assert figures["sim_vs_cocotb"] > 1
 
 
 def test_paper_pipeline_baseline_finds_a_lone_target():

@@ -9,22 +9,22 @@ import usb.core
 import usb.util
 
 from lanner.golden.system import Config, run
-from lanner.golden.top import Device
 from lanner.host import usb as host_usb
 from lanner.host.cli import main
 from lanner.host.session import ProtocolError, Session
 from lanner.host.transport import TransportError
 from lanner.host.usb import UsbTransport
 from lanner.rtl.usb import EP_IN, EP_OUT, MANUFACTURER, MAX_PACKET, PID, PRODUCT, VID
+from lanner.sim.fast import FastModel
 from lanner.sim.usb_backend import SimulatedBackend
 from synthetic import moving_target
 
 
 class UnplugAfter:
-    """A device model that vanishes from the bus while taking its ``packets``-th packet."""
+    """The simulated gateware, vanishing from the bus while taking its ``packets``-th packet."""
 
     def __init__(self, packets):
-        self.device, self.left, self.backend = Device(), packets, None
+        self.device, self.left, self.backend = FastModel(), packets, None
 
     def feed(self, data):
         self.left -= 1
