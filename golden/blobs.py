@@ -1,6 +1,6 @@
 """Connected components with per-blob moments in one streaming pass, and blob selection.
 
-The twin of the gateware's blob stage (issue on the gateware top): a Bailey-style single pass
+The twin of the gateware's blob stage (:mod:`lanner.rtl.blobs`): a Bailey-style single pass
 over the rows, in the order a pixel stream delivers them. Each row is cut into runs of set
 pixels; a run joins every run of the previous row it touches (8-connectivity: overlapping or
 diagonally adjacent columns), merging their blobs; a blob is complete when a row passes without

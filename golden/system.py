@@ -3,8 +3,8 @@
 For every frame: global adaptive threshold → gate (sky rows while acquiring, the ROI while
 tracking) → gated centroid and blob table → ROI capture (the window was fixed before the frame)
 → ROI segmentation with recall → measurement → integer Kalman step → confirmation → the next
-frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the gateware top will
-have to produce the same records, byte for byte.
+frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the gateware top
+(:mod:`lanner.rtl.top`) produces the same records, byte for byte.
 
 Choices this model fixes (``docs/system.md``):
 

@@ -10,7 +10,6 @@ speed per pixel hardly depends on the frame (``docs/top.md``).
 import json
 import platform
 import time
-from pathlib import Path
 
 from ..golden.system import System
 from .baseline import PaperPipeline
