@@ -1,0 +1,84 @@
+"""cocotb testbench of the blob stage and the sky limit against their golden twins.
+
+Configuration: ``kernel`` (``blobs`` or ``sky``), ``max_width``, ``max_height``, ``seeds``,
+``shapes``, ``flip``.
+"""
+
+import cocotb
+import numpy as np
+from amaranth.hdl import unsigned
+from amaranth.lib import data
+from amaranth.utils import bits_for
+
+from lanner import golden
+from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.rtl.centroid import gate_layout, moments_layout
+from lanner.sim.cocotb_stream import config
+from lanner.sim.frames import pack
+
+from .kernel import KernelTB, binary_frame, deliberately_wrong
+
+EMPTY = dict.fromkeys(golden.Moments._fields, 0)
+
+
+def make_tb(dut):
+    cfg = config()
+    width, height = cfg["max_width"], cfg["max_height"]
+    if cfg["kernel"] == "sky":
+        def reference(frame, density=20):
+            return {"limit": sky_limit(frame.astype(bool), density) if density else frame.shape[0]}
+
+        def setup(dut, density=20):
+            dut.density.value = density
+
+        return KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
+                        out_layout=data.StructLayout({"limit": unsigned(bits_for(height))}))
+
+    def reference(frame, gate=None, max_side=96, min_count=3):
+        gated = frame.astype(bool)
+        if gate is not None:
+            inside = np.zeros_like(gated)
+            x, y, w, h = gate
+            inside[max(y, 0):max(y + h, 0), max(x, 0):max(x + w, 0)] = True
+            gated &= inside
+        best = select(blobs(gated), max_side, min_count)
+        return best._asdict() if best else EMPTY
+
+    def setup(dut, gate=None, max_side=96, min_count=3):
+        dut.gate_en.value = int(gate is not None)
+        dut.gate.value = pack(gate_layout(width, height), dict(zip("xywh", gate or (0, 0, 0, 0))))
+        dut.max_side.value = max_side
+        dut.min_count.value = min_count
+
+    return KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
+                    out_layout=moments_layout(width, height))
+
+
+@cocotb.test()
+async def random_frames(dut):
+    """Odd sizes and densities from sparse to merged; blob limits, gates or sky densities."""
+    tb = make_tb(dut)
+    async for rng in tb.each_seed():
+        frames = [binary_frame(rng, r, c, d) for r, c in tb.cfg["shapes"]
+                  for d in (0.0, 0.05, 0.3, 0.6)]
+        if tb.cfg["kernel"] == "sky":
+            for density in (0, 1, 4, 20):
+                await tb.run(frames, density=density)
+        else:
+            await tb.run(frames)
+            await tb.run(frames[-8:], gate=(2, 1, 9, 7), max_side=5, min_count=1)
+            await tb.run(frames[-8:], gate=(-3, -2, 40, 40), max_side=255, min_count=6)
+        assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
+
+
+@cocotb.test()
+async def malformed(dut):
+    """Each malformed input pulses `error` and gives no record; the next good frame's is exact."""
+    await make_tb(dut).malformed_per_seed(binary_frame)
+
+
+@cocotb.test()
+async def deliberately_wrong_expectation(dut):
+    """Compares against a golden record with one field off by one: this test must FAIL."""
+    tb = make_tb(dut)
+    await deliberately_wrong(tb, binary_frame(np.random.default_rng(7), 9, 13, 0.4), tb.cfg["flip"])

@@ -1,0 +1,39 @@
+"""The blob stage and the sky limit in Verilator through cocotb, bit-exact against golden."""
+
+import pytest
+
+from lanner.rtl.blobs import Blobs, SkyLimit
+from lanner.sim import runner
+
+MODULE = "lanner.sim.testbench.blobs"
+SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [37, 23]]
+KERNELS = {"blobs": Blobs, "sky": SkyLimit}
+
+
+@pytest.fixture(scope="module", params=sorted(KERNELS))
+def kernel_build(request, build_root):
+    kernel = request.param
+    return kernel, runner.build(KERNELS[kernel](max_width=64, max_height=64), kernel,
+                                build_root / kernel)
+
+
+def _config(kernel, **extra):
+    return {"kernel": kernel, "max_width": 64, "max_height": 64, "seeds": [1, 2, 3],
+            "shapes": SHAPES, **extra}
+
+
+@pytest.mark.parametrize("testcase", ["random_frames", "malformed"])
+def test_blobs_cocotb(kernel_build, testcase, build_root):
+    kernel, build = kernel_build
+    runner.run(build, MODULE, testcase, _config(kernel), build_root / kernel / testcase)
+
+
+@pytest.mark.parametrize("kernel_build", ["blobs"], indirect=True)
+def test_blobs_cocotb_wrong_expectation_fails(kernel_build, build_root):
+    kernel, build = kernel_build
+    run_dir = build_root / kernel / "wrong"
+    with pytest.raises(runner.SimulationFailed) as failure:
+        runner.run(build, MODULE, "deliberately_wrong_expectation", _config(kernel, flip="sum_y"),
+                   run_dir)
+    assert "frame 0, record field sum_y: expected" in str(failure.value)
+    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"
