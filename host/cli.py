@@ -30,6 +30,11 @@ def _run(args):
     from .transport import TransportError, open_transport
 
     video, count = None, 0
+    if args.backend == "sim":
+        from ..sim.fast import is_built
+        if not is_built():
+            print("lanner run: building the gateware top with Verilator (once; a few minutes)",
+                  file=sys.stderr)
     try:
         transport = open_transport(args.backend)
     except TransportError as error:

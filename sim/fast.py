@@ -26,7 +26,7 @@ from ..golden.roi import MAX_ROI
 from ..golden.top import MAX_HEIGHT, MAX_WIDTH
 from .toolchain import tool_environ, verilator_root
 
-__all__ = ["FastModel", "ModelError", "build_library"]
+__all__ = ["FastModel", "ModelError", "build_library", "is_built", "first_difference"]
 
 NAME = "lanner_top"
 MAX_CYCLES_PER_BYTE = 200_000       # more without taking a byte: the model hung
@@ -183,6 +183,13 @@ def _digest(params):
             key.update(source.name.encode() + source.read_bytes())
     key.update(Path(__file__).read_bytes())
     return key.hexdigest()[:16]
+
+
+def is_built(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15):
+    """Whether the library of these build parameters is in the cache already."""
+    params = dict(max_width=max_width, max_height=max_height, max_roi=max_roi,
+                  max_window=max_window)
+    return (_cache_root() / _digest(params) / f"lib{NAME}.so").is_file()
 
 
 def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15,

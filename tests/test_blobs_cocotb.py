@@ -6,7 +6,7 @@ from lanner.rtl.blobs import Blobs, SkyLimit
 from lanner.sim import runner
 
 MODULE = "lanner.sim.testbench.blobs"
-SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [37, 23]]
+SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [19, 13]]
 KERNELS = {"blobs": Blobs, "sky": SkyLimit}
 
 

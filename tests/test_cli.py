@@ -4,15 +4,19 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from lanner.host.cli import main
 
 
+@pytest.mark.slow     # about five minutes; its parts run in test_top_sim and test_threshold_cocotb
 def test_demo_runs_and_agrees(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "golden and gateware agree on all 327680 pixels" in out
+    assert "golden and gateware records equal for all 135 frames" in out
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["agree"] and summary["mismatches"] == 0
+    assert summary["agree"] and summary["mismatches"] == 0 and summary["encounter"]["agree"]
     target = summary["target"]
     assert target is not None and 399 <= target["x"] <= 465 and 338 <= target["y"] <= 374
     assert (tmp_path / "threshold.png").stat().st_size > 0
