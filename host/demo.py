@@ -76,7 +76,7 @@ def _montage(bgr, binary, blob, path):
 
 def run_demo(out_dir, log=print):
     """Run the demo, writing into ``out_dir``; return the summary dict (also saved as JSON)."""
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()     # the cocotb run works in a folder of its own
     out_dir.mkdir(parents=True, exist_ok=True)
     bgr = cv2.imread(str(demo_frame_path()), cv2.IMREAD_COLOR)
     if bgr is None:
