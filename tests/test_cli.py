@@ -9,7 +9,7 @@ import pytest
 from lanner.host.cli import main
 
 
-@pytest.mark.slow     # about five minutes; its parts run in test_top_sim and test_threshold_cocotb
+@pytest.mark.slow     # three to four minutes; its parts run in test_top_sim and test_threshold_cocotb
 def test_demo_runs_and_agrees(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
