@@ -42,6 +42,25 @@ class Moments(NamedTuple):
         return self.xmax - self.xmin + 1 if self.count else 0
 
 
+def gated(image, gate):
+    """``image`` with every pixel outside ``gate`` cleared (``gate`` None: unchanged).
+
+    ``gate`` is ``(x, y, width, height)``: pixels with ``x <= j < x + width`` and
+    ``y <= i < y + height`` are kept; it may extend past the image.
+    """
+    if gate is None:
+        return image
+    if len(gate) != 4:
+        raise ValueError(f"gate must be (x, y, width, height), not {gate!r}")
+    gx, gy = (_check.integer(v, "gate origin") for v in gate[:2])
+    gw, gh = (_check.integer(v, "gate size") for v in gate[2:])
+    if gw < 0 or gh < 0:
+        raise ValueError(f"gate width and height must not be negative, not {gw}, {gh}")
+    inside = np.zeros_like(image)
+    inside[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = True
+    return image & inside
+
+
 def centroid(image, gate=None):
     """Count, coordinate sums and bounding box of the set pixels of ``image``.
 
@@ -62,17 +81,7 @@ def centroid(image, gate=None):
     ValueError
         On a non-bool, non-2-D or empty image or a malformed gate.
     """
-    image = _check.binary_image(image)
-    if gate is not None:
-        if len(gate) != 4:
-            raise ValueError(f"gate must be (x, y, width, height), not {gate!r}")
-        gx, gy = (_check.integer(v, "gate origin") for v in gate[:2])
-        gw, gh = (_check.integer(v, "gate size") for v in gate[2:])
-        if gw < 0 or gh < 0:
-            raise ValueError(f"gate width and height must not be negative, not {gw}, {gh}")
-        inside = np.zeros_like(image)
-        inside[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = True
-        image = image & inside
+    image = gated(_check.binary_image(image), gate)
     ys, xs = np.nonzero(image)
     if len(xs) == 0:
         return Moments(0, 0, 0, 0, 0, 0, 0)

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _check
 from .blobs import blobs, select, sky_limit
-from .centroid import Moments, centroid
+from .centroid import Moments, centroid, gated
 from .gray import gray as to_gray
 from .kalman import F_POS, Kalman, Params, Status as TrackStatus
 from .recall import MAX_PASSES
@@ -202,12 +202,9 @@ class System:
         binary = adaptive_threshold(image, cfg.k_g, cfg.c_g, cfg.polarity)
         if cfg.sky_density:
             self.sky_estimate = sky_limit(binary, cfg.sky_density)
-        gated = np.zeros_like(binary)
-        gx, gy, gw, gh = gate
-        gated[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = \
-            binary[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)]
-        moments = centroid(gated)
-        blob = select(blobs(gated), cfg.blob_max, cfg.blob_min)
+        in_gate = gated(binary, gate)
+        moments = centroid(in_gate)
+        blob = select(blobs(in_gate), cfg.blob_max, cfg.blob_min)
         gray_roi, stored = capture(image, window, self.max_roi)
         marker_roi, _ = capture(binary, window, self.max_roi)
 

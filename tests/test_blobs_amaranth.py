@@ -8,6 +8,7 @@ from amaranth.hdl import unsigned
 
 from lanner import golden
 from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.golden.centroid import gated
 from lanner.rtl.blobs import Blobs, SkyLimit
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
@@ -19,13 +20,7 @@ EMPTY = dict.fromkeys(golden.Moments._fields, 0)
 
 
 def expected(frame, gate, max_side, min_count):
-    gated = frame.copy()
-    if gate is not None:
-        inside = np.zeros_like(frame)
-        x, y, w, h = gate
-        inside[max(y, 0):max(y + h, 0), max(x, 0):max(x + w, 0)] = True
-        gated &= inside
-    best = select(blobs(gated), max_side, min_count)
+    best = select(blobs(gated(frame, gate)), max_side, min_count)
     return best._asdict() if best else EMPTY
 
 

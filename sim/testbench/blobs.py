@@ -12,6 +12,7 @@ from amaranth.utils import bits_for
 
 from lanner import golden
 from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.golden.centroid import gated
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.sim.cocotb_stream import config
 from lanner.sim.frames import pack
@@ -35,13 +36,7 @@ def make_tb(dut):
                         out_layout=data.StructLayout({"limit": unsigned(bits_for(height))}))
 
     def reference(frame, gate=None, max_side=96, min_count=3):
-        gated = frame.astype(bool)
-        if gate is not None:
-            inside = np.zeros_like(gated)
-            x, y, w, h = gate
-            inside[max(y, 0):max(y + h, 0), max(x, 0):max(x + w, 0)] = True
-            gated &= inside
-        best = select(blobs(gated), max_side, min_count)
+        best = select(blobs(gated(frame.astype(bool), gate)), max_side, min_count)
         return best._asdict() if best else EMPTY
 
     def setup(dut, gate=None, max_side=96, min_count=3):
