@@ -7,10 +7,21 @@ from pathlib import Path
 from ..sim.export import export_verilog
 from ..sim.toolchain import tool_environ
 
-__all__ = ["synthesize"]
+__all__ = ["synthesize", "blocks"]
 
 _CELLS = {"lut4": "LUT4", "ff": "TRELLIS_FF", "ebr": "DP16KD", "mult18": "MULT18X18D",
           "carry": "CCU2C"}
+
+
+def _yosys(source, name, work_dir, synth, stats):
+    env = tool_environ()
+    result = subprocess.run(
+        [env["YOSYS"], "-q", "-p",
+         f"read_verilog {source.name}; {synth} -top {name}; tee -q -o {stats.name} stat -json"],
+        cwd=work_dir, env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"Yosys failed on {name}: {result.stderr.strip().splitlines()[-1:]}")
+    return json.loads(stats.read_text())
 
 
 def synthesize(component, name, work_dir):
@@ -24,16 +35,38 @@ def synthesize(component, name, work_dir):
     """
     work_dir = Path(work_dir)
     source = export_verilog(component, name, work_dir / f"{name}.v")
-    stats = work_dir / f"{name}.stat.json"
-    env = tool_environ()
-    result = subprocess.run(
-        [env["YOSYS"], "-q", "-p",
-         f"read_verilog {source.name}; synth_ecp5 -top {name}; tee -q -o {stats.name} stat -json"],
-        cwd=work_dir, env=env, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise RuntimeError(f"Yosys failed on {name}: {result.stderr.strip().splitlines()[-1:]}")
-    cells = json.loads(stats.read_text())["design"]["num_cells_by_type"]
+    stats = _yosys(source, name, work_dir, "synth_ecp5", work_dir / f"{name}.stat.json")
+    cells = stats["design"]["num_cells_by_type"]
     return {key: int(cells.get(cell, 0)) for key, cell in _CELLS.items()}
+
+
+def blocks(component, name, work_dir):
+    """Synthesise ``component`` unflattened; its cells per block (each direct submodule with
+    everything below it, and the component's own logic as ``(own logic)``).
+
+    Returns
+    -------
+    dict
+        block → ``lut4`` (LUT4 plus two per CCU2C carry cell: what nextpnr counts as
+        ``TRELLIS_COMB``), ``ff``, ``ebr``, ``mult18``, ``lutram`` (TRELLIS_DPR16X4). The sum
+        is a little above the flattened design's, which Yosys optimises across blocks.
+    """
+    work_dir = Path(work_dir)
+    source = export_verilog(component, name, work_dir / f"{name}.v")
+    stats = _yosys(source, name, work_dir, "synth_ecp5 -noflatten",
+                   work_dir / f"{name}.blocks.json")
+    table = {}
+    for module, figures in stats["modules"].items():
+        path = module.lstrip("\\").split(".")
+        block = path[1].split("$")[0] if len(path) > 1 else "(own logic)"
+        cells = figures["num_cells_by_type"]
+        row = table.setdefault(block, dict.fromkeys(("lut4", "ff", "ebr", "mult18", "lutram"), 0))
+        row["lut4"] += cells.get("LUT4", 0) + 2 * cells.get("CCU2C", 0)
+        row["ff"] += cells.get("TRELLIS_FF", 0)
+        row["ebr"] += cells.get("DP16KD", 0)
+        row["mult18"] += cells.get("MULT18X18D", 0)
+        row["lutram"] += cells.get("TRELLIS_DPR16X4", 0)
+    return dict(sorted(table.items(), key=lambda item: -item[1]["lut4"]))
 
 
 def kernel_table(max_width=2304, max_roi=128):

@@ -178,16 +178,51 @@ def _resources(args):
     import json
     import tempfile
 
-    from ..bitstream.synth import kernel_table, synthesize
+    from ..bitstream.synth import blocks, kernel_table, synthesize
 
     with tempfile.TemporaryDirectory() as work:
-        for label, (make, name) in kernel_table(args.max_width, args.max_roi).items():
-            try:
-                figures = synthesize(make(), name, work)
-            except RuntimeError as error:
-                print(f"lanner resources: error: {error}", file=sys.stderr)
-                return 1
-            print(json.dumps({"kernel": label, **figures}), flush=True)
+        try:
+            if args.board:
+                from ..bitstream.boards import target
+                from ..rtl.top import Top
+                build = target(args.board).build
+                for block, figures in blocks(Top(**build), "top", work).items():
+                    print(json.dumps({"board": args.board, "block": block, **figures}), flush=True)
+                return 0
+            for label, (make, name) in kernel_table(args.max_width, args.max_roi).items():
+                print(json.dumps({"kernel": label, **synthesize(make(), name, work)}), flush=True)
+        except RuntimeError as error:
+            print(f"lanner resources: error: {error}", file=sys.stderr)
+            return 1
+    return 0
+
+
+def _build(args):
+    from ..bitstream.build import BuildError, build
+
+    out = args.out or Path("lanner-out") / "build" / args.board
+    print(f"building {args.board} into {out} (Yosys, nextpnr-ecp5, ecppack; a few minutes)",
+          flush=True)
+    try:
+        report = build(args.board, out)
+    except BuildError as error:
+        print(f"lanner build: error: {error}", file=sys.stderr)
+        return 2
+    clocks = ", ".join(f"{name} {report['fmax_mhz'][name]:.1f}/{report['target_mhz'][name]:.1f} MHz"
+                       for name in report["fmax_mhz"])
+    print(f"{report['board']} ({report['device']}): {report['lut4']} LUT4, {report['ff']} FF, "
+          f"{report['ebr']} EBR, {report['mult18']} MULT18; Fmax/target {clocks}")
+    print(f"bitstream {report['bitstream']}, report {Path(out) / 'report.json'}")
+    failures = [f"{name} misses {report['target_mhz'][name]} MHz by {-slack} MHz"
+                for name, slack in report["slack_mhz"].items() if slack < 0]
+    failures += [f"{key} over budget by {-margin}"
+                 for key, margin in report.get("margin", {}).items() if margin < 0]
+    if failures:
+        print(f"lanner build: {args.board} fails: {'; '.join(failures)}", file=sys.stderr)
+        return 1
+    if "margin" in report:
+        print("within budget, margins: "
+              + ", ".join(f"{key} {margin}" for key, margin in report["margin"].items()))
     return 0
 
 
@@ -244,11 +279,22 @@ def main(argv=None):
     bench.add_argument("--seconds", type=float, default=3.0,
                        help="least time per figure (default: %(default)s)")
     bench.set_defaults(handler=_bench)
+    from ..bitstream.boards import TARGETS
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
     resources.add_argument("--max-width", type=int, default=2304, help="frame width (default: %(default)s)")
     resources.add_argument("--max-roi", type=int, default=128, help="ROI side (default: %(default)s)")
+    resources.add_argument("--board", choices=sorted(TARGETS),
+                           help="instead: the top at this board's sizes, block by block "
+                                "(LUT4 includes two per carry cell)")
     resources.set_defaults(handler=_resources)
+    build = commands.add_parser(
+        "build", help="bitstream and resource/timing report for a board (exit 1: timing or budget missed)")
+    build.add_argument("--board", choices=sorted(TARGETS), default="cynthion",
+                       help="board (default: %(default)s)")
+    build.add_argument("--out", type=Path,
+                       help="output folder (default: lanner-out/build/BOARD)")
+    build.set_defaults(handler=_build)
     args = parser.parse_args(argv)
     try:
         return args.handler(args)

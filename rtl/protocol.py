@@ -395,30 +395,28 @@ class RecordEncoder(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         request = self.i.p
-        # The record is latched whole when it starts, then shifted out a byte at a time.
-        body = Signal(8 * (RECORD_HEADER.size + RESULT.size))
-        total = Signal(range(RECORD_HEADER.size + RESULT.size + 1))      # body bytes
-        index = Signal(range(RECORD_HEADER.size + RESULT.size + 3))
+        # The request and ``result`` hold still until the last byte, so the bytes are selected
+        # in place by their index: no copy of the 150-byte record, only a byte multiplexer.
+        is_result = request.kind == RecordKind.RESULT
+        is_ack = request.kind == RecordKind.ACK
+        length = Signal(16)
+        m.d.comb += length.eq(Mux(is_result, RESULT.size, Mux(is_ack, 0, ERROR_PAYLOAD.size)))
+        header = Cat(Mux(is_result, _le(RecordType.RESULT.value),
+                         Mux(is_ack, _le(RecordType.ACK.value), _le(RecordType.ERROR.value))),
+                     request.seq, length)
+        total = RECORD_HEADER.size + length                                 # body bytes
+        index = Signal(range(RECORD_HEADER.size + RESULT.size + 2))
+        offset = (index - RECORD_HEADER.size)[:len(index)]
+        payload = Mux(is_result, self.result.word_select(offset, 8),
+                      Cat(request.code, request.detail).word_select(offset, 8))
         busy = Signal()
         crc = Signal(16)
-        with m.If(~busy & self.i.valid):
-            with m.Switch(request.kind):
-                with m.Case(RecordKind.RESULT):
-                    m.d.sync += [body.eq(Cat(_le(RecordType.RESULT.value), request.seq,
-                                             C(RESULT.size, 16), self.result)),
-                                 total.eq(RECORD_HEADER.size + RESULT.size)]
-                with m.Case(RecordKind.ACK):
-                    m.d.sync += [body.eq(Cat(_le(RecordType.ACK.value), request.seq, C(0, 16))),
-                                 total.eq(RECORD_HEADER.size)]
-                with m.Default():
-                    m.d.sync += [body.eq(Cat(_le(RecordType.ERROR.value), request.seq,
-                                             C(ERROR_PAYLOAD.size, 16), request.code,
-                                             request.detail)),
-                                 total.eq(RECORD_HEADER.size + ERROR_PAYLOAD.size)]
-            m.d.sync += [busy.eq(1), index.eq(0), crc.eq(0xFFFF)]
         in_body = index < total
-        value = Mux(in_body, body[:8], Mux(index == total, crc[:8], crc[8:]))
+        body = Mux(index < RECORD_HEADER.size, header.word_select(index, 8), payload)
+        value = Mux(in_body, body, Mux(index == total, crc[:8], crc[8:]))
         last = index == total + 1
+        with m.If(~busy & self.i.valid):
+            m.d.sync += [busy.eq(1), index.eq(0), crc.eq(0xFFFF)]
         m.d.comb += [
             self.o.valid.eq(busy),
             self.o.payload.eq(value),
@@ -427,7 +425,7 @@ class RecordEncoder(wiring.Component):
         with m.If(self.o.valid & self.o.ready):
             m.d.sync += index.eq(index + 1)
             with m.If(in_body):
-                m.d.sync += [crc.eq(crc16_byte(crc, value)), body.eq(body >> 8)]
+                m.d.sync += crc.eq(crc16_byte(crc, value))
             with m.If(last):
                 m.d.sync += busy.eq(0)
         return m

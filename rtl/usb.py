@@ -1,4 +1,5 @@
-"""The device's USB identity: one function builds its descriptors (DESIGN §7).
+"""The device on USB: its identity (one function builds its descriptors) and the LUNA device
+that carries the byte streams of the top (DESIGN §7).
 
 The gateware's control endpoint serves :func:`descriptors` (LUNA's
 ``USBDevice.add_standard_control_endpoint``), and the pyusb simulation backend
@@ -8,15 +9,22 @@ enumerates in tests is what the board enumerates.
 One vendor-specific interface with two bulk endpoints of :data:`MAX_PACKET` bytes (USB 2.0 high
 speed): :data:`EP_OUT` takes host packets, :data:`EP_IN` sends records
 (``docs/protocol.md``). The IDs are pid.codes' test VID and PID until a PID is allocated.
+
+:class:`UsbDevice` is LUNA's ``USBDevice`` on a ULPI PHY with those endpoints. LUNA's stream
+records stay in this file: :func:`from_luna` and :func:`to_luna` turn them into
+``amaranth.lib.stream`` at the edge, and two ``AsyncFIFO`` cross between LUNA's ``usb`` domain
+and the core's own clock.
 """
 
 from importlib.metadata import version
 
+from amaranth.hdl import *
+from amaranth.lib import fifo, stream, wiring
 from usb_protocol.emitters import DeviceDescriptorCollection
 from usb_protocol.types import USBTransferType
 
 __all__ = ["VID", "PID", "EP_OUT", "EP_IN", "INTERFACE", "MAX_PACKET", "MANUFACTURER", "PRODUCT",
-           "descriptors"]
+           "RX_DEPTH", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbDevice"]
 
 VID = 0x1209            # pid.codes
 PID = 0x0001            # pid.codes test PID
@@ -26,6 +34,10 @@ EP_IN = 0x81
 MAX_PACKET = 512        # bulk, high speed
 MANUFACTURER = "lanner"
 PRODUCT = "lanner sense-and-avoid front end"
+# Bytes buffered between the endpoints and the core; RX covers the pipeline's pause after a
+# frame at the USB rate (docs/hardware.md).
+RX_DEPTH = 4096
+TX_DEPTH = 256
 
 
 def descriptors(serial=None):
@@ -64,3 +76,84 @@ def descriptors(serial=None):
                     endpoint.bmAttributes = USBTransferType.BULK
                     endpoint.wMaxPacketSize = MAX_PACKET
     return collection
+
+
+def from_luna(source, sink):
+    """Statements that carry a LUNA stream ``source`` into an ``amaranth.lib.stream`` ``sink``.
+
+    LUNA's ``first``/``last`` mark USB packets, which mean nothing to the frame protocol (a
+    host packet may span many USB packets); they are dropped.
+    """
+    return [sink.payload.eq(source.payload), sink.valid.eq(source.valid),
+            source.ready.eq(sink.ready)]
+
+
+def to_luna(source, sink):
+    """Statements that carry an ``amaranth.lib.stream`` ``source`` into a LUNA stream ``sink``.
+
+    ``last`` stays low: the IN endpoint then sends full packets, and the device's ``flush``
+    sends a short one when nothing more is waiting (:class:`UsbDevice`).
+    """
+    return [sink.payload.eq(source.payload), sink.valid.eq(source.valid),
+            sink.first.eq(0), sink.last.eq(0), source.ready.eq(sink.ready)]
+
+
+class UsbDevice(Elaboratable):
+    """LUNA's high-speed device on a ULPI PHY, carrying a core's byte streams.
+
+    Bulk OUT :data:`EP_OUT` → ``AsyncFIFO`` (``usb`` → ``domain``) → ``core.i``;
+    ``core.o`` → ``AsyncFIFO`` (``domain`` → ``usb``) → bulk IN :data:`EP_IN`. The control
+    endpoint serves :func:`descriptors`. The IN endpoint flushes a short packet whenever
+    nothing more is waiting, so a record reaches the host without waiting for 512 bytes.
+
+    Parameters
+    ----------
+    bus : ULPI resource
+        The PHY, as ``platform.request`` returns it.
+    core : wiring.Component
+        With ``i: In(stream.Signature(8))`` and ``o: Out(stream.Signature(8))`` (the top).
+    rx_depth : int
+        Bytes the OUT side buffers for the core (a power of 2), besides the endpoint's own
+        two packets: what covers the core's longest pause at the USB rate (``docs/hardware.md``).
+    tx_depth : int
+        Bytes buffered from the core for the IN endpoint (a power of 2).
+    domain : str
+        The core's clock domain.
+    """
+
+    def __init__(self, bus, core, *, rx_depth=RX_DEPTH, tx_depth=TX_DEPTH, domain="sync"):
+        for name, depth in (("rx_depth", rx_depth), ("tx_depth", tx_depth)):
+            if not isinstance(depth, int) or depth < 2 or depth & (depth - 1):
+                raise ValueError(f"{name} must be a power of 2 of at least 2, not {depth!r}")
+        self.bus = bus
+        self.core = core
+        self.rx_depth = rx_depth
+        self.tx_depth = tx_depth
+        self.domain = domain
+
+    def elaborate(self, platform):
+        # LUNA still builds on Amaranth's deprecated Record: import it only for a real device.
+        from luna.usb2 import USBDevice, USBStreamInEndpoint, USBStreamOutEndpoint
+
+        m = Module()
+        m.submodules.usb = usb = USBDevice(bus=self.bus)
+        usb.add_standard_control_endpoint(descriptors())
+        out_ep = USBStreamOutEndpoint(endpoint_number=EP_OUT & 0x7F, max_packet_size=MAX_PACKET)
+        in_ep = USBStreamInEndpoint(endpoint_number=EP_IN & 0x7F, max_packet_size=MAX_PACKET)
+        usb.add_endpoint(out_ep)
+        usb.add_endpoint(in_ep)
+
+        m.submodules.rx = rx = fifo.AsyncFIFO(width=8, depth=self.rx_depth,
+                                              w_domain="usb", r_domain=self.domain)
+        m.submodules.tx = tx = fifo.AsyncFIFO(width=8, depth=self.tx_depth,
+                                              w_domain=self.domain, r_domain="usb")
+        m.submodules.core = core = self.core
+        m.d.comb += from_luna(out_ep.stream, rx.w_stream)
+        wiring.connect(m, rx.r_stream, core.i)
+        wiring.connect(m, core.o, tx.w_stream)
+        m.d.comb += to_luna(tx.r_stream, in_ep.stream)
+        m.d.comb += [
+            in_ep.flush.eq(~tx.r_rdy),
+            usb.connect.eq(1),
+        ]
+        return m

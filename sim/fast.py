@@ -83,6 +83,7 @@ struct Model {
     Vlanner_top *top;
     std::vector<unsigned char> out;
     unsigned long long cycles = 0;
+    long max_backlog = 0;
 };
 
 static void edge(Model *m) {
@@ -111,29 +112,41 @@ void lanner_destroy(void *handle) {
     delete m;
 }
 
-/* Feed n bytes; returns how many were taken (fewer if the model stalls for max_idle cycles).
+/* Feed n bytes; returns how many were taken (fewer if the model stalls for max_idle cycles
+   with a byte waiting). The bytes arrive as from a link of num/den bytes per cycle (1/1: one
+   offered every cycle) into a queue; the queue's longest length is kept in max_backlog.
    The wrapper's outputs do not depend on its inputs within a cycle, so each cycle needs only
    the two clock edges' evaluations (Verilator evaluates all input logic on every eval). */
-long lanner_feed(void *handle, const unsigned char *data, long n, long max_idle) {
+long lanner_feed(void *handle, const unsigned char *data, long n, long max_idle,
+                 long num, long den) {
     Model *m = static_cast<Model *>(handle);
     Vlanner_top *top = m->top;
-    long taken = 0, idle = 0;
+    long taken = 0, idle = 0, arrived = 0, credit = 0;
     for (;;) {
         if (taken >= n && top->hungry && !top->O_VALID)
             return taken;
+        for (credit += num; credit >= den && arrived < n; credit -= den)
+            arrived++;
+        if (arrived - taken > m->max_backlog)
+            m->max_backlog = arrived - taken;
         if (top->O_VALID)
             m->out.push_back(top->O_PAYLOAD);
-        bool took = taken < n && top->I_READY;
-        top->I_VALID = taken < n;
-        top->I_PAYLOAD = taken < n ? data[taken] : 0;
+        bool waiting = taken < arrived;
+        bool took = waiting && top->I_READY;
+        top->I_VALID = waiting;
+        top->I_PAYLOAD = waiting ? data[taken] : 0;
         edge(m);
         if (took) {
             taken++;
             idle = 0;
-        } else if (++idle > max_idle) {
+        } else if (waiting && ++idle > max_idle) {
             return taken;
         }
     }
+}
+
+long lanner_max_backlog(void *handle) {
+    return static_cast<Model *>(handle)->max_backlog;
 }
 
 /* Move up to cap record bytes into out; returns how many. */
@@ -242,12 +255,14 @@ class FastModel:
         self.lib.lanner_create.restype = ctypes.c_void_p
         self.lib.lanner_destroy.argtypes = [ctypes.c_void_p]
         self.lib.lanner_feed.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_long,
-                                         ctypes.c_long]
+                                         ctypes.c_long, ctypes.c_long, ctypes.c_long]
         self.lib.lanner_feed.restype = ctypes.c_long
         self.lib.lanner_read.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_long]
         self.lib.lanner_read.restype = ctypes.c_long
         self.lib.lanner_cycles.argtypes = [ctypes.c_void_p]
         self.lib.lanner_cycles.restype = ctypes.c_ulonglong
+        self.lib.lanner_max_backlog.argtypes = [ctypes.c_void_p]
+        self.lib.lanner_max_backlog.restype = ctypes.c_long
         self.handle = self.lib.lanner_create()
 
     @property
@@ -255,10 +270,24 @@ class FastModel:
         """Clock cycles run so far."""
         return self.lib.lanner_cycles(self.handle)
 
-    def feed(self, data):
-        """Consume host bytes; return the record bytes they complete."""
+    @property
+    def max_backlog(self):
+        """The most bytes that ever waited for the model in a paced :meth:`feed`: the buffer a
+        link of that rate needs so that it is never throttled."""
+        return self.lib.lanner_max_backlog(self.handle)
+
+    def feed(self, data, rate=None):
+        """Consume host bytes; return the record bytes they complete.
+
+        ``rate``: the bytes arrive at this many per cycle, a fraction (``(num, den)``, at most
+        1) as from a link; by default one is offered every cycle.
+        """
         data = bytes(data)
-        taken = self.lib.lanner_feed(self.handle, data, len(data), MAX_CYCLES_PER_BYTE)
+        num, den = rate or (1, 1)
+        if not 0 < num <= den:
+            raise ValueError(f"rate must be a fraction in (0, 1], not {num}/{den}")
+        taken = self.lib.lanner_feed(self.handle, data, len(data), MAX_CYCLES_PER_BYTE,
+                                     num, den)
         if taken != len(data):
             raise ModelError(f"the simulated device stopped taking bytes after {taken} of "
                              f"{len(data)}")

@@ -102,3 +102,31 @@ def test_oversize_truncated_and_corrupt(model):
     data = (good + bytes(corrupt_header) + bytes(wrong_crc) + good[:len(good) // 2]
             + packet(PacketType.FRAME, bytes(2305 * 2), 5, 2305, 2) + good)
     check(model, data)
+
+
+# USB 2.0 high-speed bulk at its most (13 packets of 512 bytes per 125 µs microframe), in bytes
+# per clock of the Cynthion build's 60 MHz pipeline clock: 53.248 / 60.
+USB_HS_BULK_RATE = (53_248, 60_000)
+
+
+@pytest.mark.slow
+def test_cynthion_build_never_throttles_usb():
+    # The Cynthion build's own sizes: equal to golden at those sizes, and at the USB rate the
+    # bytes waiting for the pipeline never exceed what the device buffers (rtl.usb.UsbDevice:
+    # its AsyncFIFO plus the OUT endpoint's second packet), so the host is never NAKed.
+    from lanner.bitstream.boards import TARGETS
+    from lanner.rtl.usb import MAX_PACKET, RX_DEPTH
+
+    build = TARGETS["cynthion"].build
+    model = FastModel(**build)
+    camera = Camera(build["max_width"], build["max_height"], 40.0)
+    rendered = render_sequence(ENCOUNTERS["head-on"], camera, frames=20, fps=2.0,
+                               clouds="high", seed=5)
+    data = b"".join(frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
+                    for n, (f, _) in enumerate(rendered))
+    golden = Device(**build).feed(data)
+    got = model.feed(data, rate=USB_HS_BULK_RATE)
+    assert first_difference(golden, got) is None
+    assert sum(r.detected for r in results(golden)) > 5
+    buffered = RX_DEPTH + MAX_PACKET
+    assert model.max_backlog <= buffered, f"{model.max_backlog} bytes waited, {buffered} buffered"
