@@ -49,6 +49,7 @@ class _State(enum.Enum, shape=4):
     RELEASE = 12
     NEXT_LINE = 13
     OUTPUT = 14
+    JUDGE = 15
 
 
 def _merge(m, target, a, b):
@@ -192,10 +193,12 @@ class Blobs(wiring.Component):
         runs_r, runs_w = runs_mem.read_port(), runs_mem.write_port()
         table_r, table_w = table_mem.read_port(), table_mem.write_port()
         clear = Signal()
-        m.submodules.free = free = ResetInserter(clear)(fifo.SyncFIFO(width=label.width,
-                                                                       depth=labels))
-        m.submodules.merged = merged = ResetInserter(clear)(fifo.SyncFIFO(width=label.width,
-                                                                           depth=max_runs))
+        # Buffered FIFOs read synchronously, so their storage is block RAM, not LUTs; a label
+        # written is readable two cycles later, which FINISH and RELEASE wait for.
+        m.submodules.free = free = ResetInserter(clear)(
+            fifo.SyncFIFOBuffered(width=label.width, depth=labels))
+        m.submodules.merged = merged = ResetInserter(clear)(
+            fifo.SyncFIFOBuffered(width=label.width, depth=max_runs))
 
         ev = Signal(event_layout)
         bank = Signal()                         # the line above's runs are in bank `bank`
@@ -213,6 +216,7 @@ class Blobs(wiring.Component):
         mark = Signal(line)                     # the line whose end is being processed
         flushed = Signal()
         best = Signal(moments)
+        completed = Signal(moments)             # a finished blob, to JUDGE
         limits = Signal(event_layout)           # `max_side`, `min_count` of this frame
         run = runs_r.data
         found = table_r.data
@@ -297,18 +301,16 @@ class Blobs(wiring.Component):
                     with m.If(found.line != mark):
                         # No run of this line continued the blob: it is complete.
                         fm = found.moments
-                        candidate = ((fm.count >= limits.min_count)
-                                     & (fm.xmax - fm.xmin < limits.max_side)
-                                     & (fm.ymax - fm.ymin < limits.max_side))
-                        with m.If(candidate & ((best.count == 0) | _better(fm, best))):
-                            m.d.sync += best.eq(fm)
+                        m.d.sync += completed.eq(fm)
                         m.d.comb += [
                             table_w.addr.eq(find), table_w.en.eq(1),
                             table_w.data.eq(Cat(fm, find, mark)),     # reported: not again
                             free.w_en.eq(1), free.w_data.eq(find),
                         ]
+                        m.next = _State.JUDGE
+                    with m.Else():
+                        m.next = _State.COMPLETE_READ
                     m.d.sync += k.eq(k + 1)
-                    m.next = _State.COMPLETE_READ
                 with m.Else():
                     with m.If(find != fixing.label):
                         m.d.comb += [
@@ -319,24 +321,36 @@ class Blobs(wiring.Component):
                     m.next = _State.FIXUP_READ
 
             with m.State(_State.FINISH):
-                new_label = Mux(free.r_rdy, free.r_data, fresh_label)
-                label_now = Mux(have_root, root, new_label)[:label.width]
-                with m.If(~have_root):
-                    m.d.comb += free.r_en.eq(1)
-                    with m.If(~free.r_rdy):
-                        m.d.sync += fresh_label.eq(fresh_label + 1)
-                m.d.comb += [
-                    table_w.addr.eq(label_now), table_w.en.eq(1),
-                    table_w.data.eq(Cat(acc, label_now, ev.y)),
-                    runs_w.addr.eq(base(~bank) + here), runs_w.en.eq(1),
-                    runs_w.data.eq(Cat(ev.start, ev.stop, label_now)),
-                ]
-                m.d.sync += here.eq(here + 1)
-                with m.If(ev.eol):
-                    m.d.sync += [mark.eq(ev.y), k.eq(0)]
-                    m.next = _State.COMPLETE_READ
-                with m.Else():
-                    m.next = _State.IDLE
+                # Never a fresh label while a freed one is on its way out of the FIFO.
+                with m.If(have_root | free.r_rdy | (free.level == 0)):
+                    new_label = Mux(free.r_rdy, free.r_data, fresh_label)
+                    label_now = Mux(have_root, root, new_label)[:label.width]
+                    with m.If(~have_root):
+                        m.d.comb += free.r_en.eq(1)
+                        with m.If(~free.r_rdy):
+                            m.d.sync += fresh_label.eq(fresh_label + 1)
+                    m.d.comb += [
+                        table_w.addr.eq(label_now), table_w.en.eq(1),
+                        table_w.data.eq(Cat(acc, label_now, ev.y)),
+                        runs_w.addr.eq(base(~bank) + here), runs_w.en.eq(1),
+                        runs_w.data.eq(Cat(ev.start, ev.stop, label_now)),
+                    ]
+                    m.d.sync += here.eq(here + 1)
+                    with m.If(ev.eol):
+                        m.d.sync += [mark.eq(ev.y), k.eq(0)]
+                        m.next = _State.COMPLETE_READ
+                    with m.Else():
+                        m.next = _State.IDLE
+
+            # A completed blob against the best so far, from a register: the comparisons are
+            # too long a path after the table's read (timing, docs/hardware.md).
+            with m.State(_State.JUDGE):
+                candidate = ((completed.count >= limits.min_count)
+                             & (completed.xmax - completed.xmin < limits.max_side)
+                             & (completed.ymax - completed.ymin < limits.max_side))
+                with m.If(candidate & ((best.count == 0) | _better(completed, best))):
+                    m.d.sync += best.eq(completed)
+                m.next = _State.COMPLETE_READ
 
             # Line end, 1: the blobs of the runs above that no run of this line continued.
             with m.State(_State.COMPLETE_READ):
@@ -365,7 +379,7 @@ class Blobs(wiring.Component):
             with m.State(_State.RELEASE):
                 m.d.comb += [merged.r_en.eq(1), free.w_en.eq(merged.r_rdy),
                              free.w_data.eq(merged.r_data)]
-                with m.If(~merged.r_rdy):
+                with m.If(merged.level == 0):
                     m.next = _State.NEXT_LINE
 
             with m.State(_State.NEXT_LINE):
@@ -433,15 +447,20 @@ class SkyLimit(wiring.Component):
         with m.If(start):
             m.d.sync += density.eq(self.density)
         cur_density = Mux(start, self.density, density)
-        count = Signal(range(self._max_width + 1))
+        # (set pixels of the line so far + 1) * density, kept as a running sum: no multiplier
+        # in the path to the compare (timing, docs/hardware.md).
+        scaled = Signal(range((self._max_width + 2) * 255 + 1))
+        any_set = Signal()
         limit = Signal.like(o.p)
         found = Signal()
         width = Mux(position.first_line, position.x, position.last_x) + 1
-        line_count = Mux(position.x == 0, 0, count) + i.p.data[0]
-        dense = (line_count != 0) & ((line_count + 1) * cur_density > width)
+        line_start = position.x == 0
+        scaled_now = Mux(line_start, cur_density, scaled) + Mux(i.p.data[0], cur_density, 0)
+        any_now = (any_set & ~line_start) | i.p.data[0]
+        dense = any_now & (scaled_now > width)
         cur_found = found & ~start
         with m.If(position.ok):
-            m.d.sync += count.eq(line_count)
+            m.d.sync += [scaled.eq(scaled_now), any_set.eq(any_now)]
             with m.If(start):
                 m.d.sync += found.eq(0)
             with m.If(i.p.eol & dense & ~cur_found):

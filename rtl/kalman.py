@@ -122,6 +122,27 @@ class KalmanFilter(wiring.Component):
         phase = Signal(2)       # 0 operands, 1 product, 2 use
 
         operand = {**cur, **work}
+
+        # One adder and one clamp serve every product's use (phase 2), chosen by the step:
+        # K = term; p, v += term; P01 -= term; P00, P11 -= term as variances.
+        gains = Signal()                    # the steps of K, the products shifted by F_COV
+        m.d.comb += gains.eq(step < 2)
+        term = Mux(gains, _round_shift(product, F_COV), _round_shift(product, F_GAIN))
+        base = Signal(signed(WORD))
+        subtract = Signal()
+        variance = Signal()
+        with m.Switch(step):
+            for n, (dest, _, _, _) in enumerate(_PRODUCTS):
+                with m.Case(n):
+                    m.d.comb += [base.eq(0 if dest in ("k0", "k1") else cur[dest]),
+                                 subtract.eq(dest in ("p00", "p01", "p11")),
+                                 variance.eq(dest in ("p00", "p11"))]
+        total = Mux(subtract, base - term, base + term)
+        high = Mux(variance, P_MAX, (1 << (WORD - 1)) - 1)
+        low = Mux(variance, 0, -(1 << (WORD - 1)))
+        result = Mux(total > high, high, Mux(total < low, low, total))
+        over = (total > high) | ((total < low) & ~variance)
+        settle = {**work, **new}
         m.d.comb += self.meas.ready.eq(state == _State.WAIT)
         m.d.comb += [self.pred.p.x.eq(regs[0]["p"]), self.pred.p.y.eq(regs[1]["p"]),
                      self.pred.p.wing.eq(regs[2]["p"]),
@@ -184,7 +205,7 @@ class KalmanFilter(wiring.Component):
 
             with m.Case(_State.MULTIPLY):
                 with m.Switch(step):
-                    for n, (dest, a, b, shift) in enumerate(_PRODUCTS):
+                    for n, (dest, a, b, _) in enumerate(_PRODUCTS):
                         with m.Case(n):
                             src_a = operand[a]
                             src_b = quotient if b == "inv" else operand[b]   # 1/S, unsigned
@@ -194,25 +215,13 @@ class KalmanFilter(wiring.Component):
                                 # Only here: a simulator need not multiply every cycle.
                                 m.d.sync += [product.eq(mul_a * mul_b), phase.eq(2)]
                             with m.Else():
-                                term = _round_shift(product, shift)
-                                if dest in ("k0", "k1"):
-                                    value, over = _word(term)
-                                    m.d.sync += work[dest].eq(value)
-                                elif dest in ("p", "v"):
-                                    value, over = _word(cur[dest] + term)
-                                    m.d.sync += new[dest].eq(value)
-                                elif dest == "p01":
-                                    value, over = _word(cur["p01"] - term)
-                                    m.d.sync += new[dest].eq(value)
-                                else:
-                                    value, over = _variance(cur[dest] - term)
-                                    m.d.sync += new[dest].eq(value)
+                                m.d.sync += settle[dest].eq(result)
                                 flag(over)
                                 m.d.sync += phase.eq(0)
                                 if n == len(_PRODUCTS) - 1:
                                     # All products of this axis done: commit its new state.
                                     for name in names:
-                                        src = value if name == dest else new[name]
+                                        src = result if name == dest else new[name]
                                         for k, reg in enumerate(regs):
                                             with m.If(axis == k):
                                                 m.d.sync += reg[name].eq(src)

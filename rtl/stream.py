@@ -13,10 +13,10 @@ one. See ``docs/streams.md``.
 """
 
 from amaranth.hdl import *
-from amaranth.lib import data, stream, wiring
+from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats", "Broadcast"]
+__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats", "Broadcast", "Register"]
 
 LANES = (1, 2, 4)
 
@@ -97,4 +97,37 @@ class Broadcast(wiring.Component):
             m.d.comb += [port.payload.eq(self.i.payload), port.valid.eq(self.i.valid & ~taken[n])]
         with m.If(self.i.valid):
             m.d.sync += taken.eq(Mux(done.all(), 0, done))
+        return m
+
+
+class Register(wiring.Component):
+    """A pipeline register on a stream: ``o`` is driven from flip-flops and ``i.ready`` too, so
+    no combinational path crosses it either way; one beat per cycle, two cycles of latency.
+
+    Parameters
+    ----------
+    shape : ShapeLike
+        Payload.
+
+    Members
+    -------
+    i : ``In(stream.Signature(shape))``
+    o : ``Out(stream.Signature(shape))``
+    """
+
+    def __init__(self, shape):
+        self._width = Shape.cast(shape).width
+        super().__init__({"i": In(stream.Signature(shape)), "o": Out(stream.Signature(shape))})
+
+    def elaborate(self, platform):
+        m = Module()
+        # Three entries: a buffered FIFO's write side sees its level a cycle late, so two
+        # would halve the rate.
+        m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=self._width, depth=3)
+        m.d.comb += [
+            queue.w_data.eq(Value.cast(self.i.payload)), queue.w_en.eq(self.i.valid),
+            self.i.ready.eq(queue.w_rdy),
+            Value.cast(self.o.payload).eq(queue.r_data), self.o.valid.eq(queue.r_rdy),
+            queue.r_en.eq(self.o.ready),
+        ]
         return m

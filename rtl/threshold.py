@@ -6,7 +6,7 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
 from ..golden.threshold import Polarity
-from .stream import check_lanes, map_beats, pixel_layout
+from .stream import Register, check_lanes, frame_layout, map_beats, pixel_layout
 from .window import WindowGenerator, check_max_width, check_window_size
 
 __all__ = ["AdaptiveThreshold", "Polarity", "C_MIN", "C_MAX"]
@@ -71,10 +71,12 @@ class AdaptiveThreshold(wiring.Component):
     def _central_sum(self, values, half):
         """Sum of the values within ``half`` of the middle one (``half`` a runtime signal)."""
         r = self._k // 2
-        total = 0
-        for e, value in enumerate(values):
-            total = total + (value if e == r else Mux(abs(e - r) <= half, value, 0))
-        return total
+        terms = [value if e == r else Mux(abs(e - r) <= half, value, 0)
+                 for e, value in enumerate(values)]
+        # A balanced tree: log2(k) adders deep, not k - 1 (timing).
+        while len(terms) > 1:
+            terms = [a + b for a, b in zip(terms[::2], terms[1::2])] + terms[len(terms) & ~1:]
+        return terms[0]
 
     def _column(self, pixels, half):
         total = self._central_sum(pixels, half)
@@ -95,13 +97,26 @@ class AdaptiveThreshold(wiring.Component):
             unsigned(8), k=k, max_width=self._max_width, lanes=self._lanes,
             column=lambda pixels: self._column(pixels, half), column_shape=self._column_layout(k))
         wiring.connect(m, wiring.flipped(self.i), window.i)
-        map_beats(m, window.o, wiring.flipped(self.o))
-        m.d.comb += self.error.eq(window.error)
-        for lane in range(self._lanes):
+        # Two registers cut the long path: one behind the box sums, one behind the compares,
+        # so neither reaches into the window's or the consumer's logic (timing).
+        lanes = range(self._lanes)
+        sums_layout = frame_layout(data.ArrayLayout(data.StructLayout({
+            "box": unsigned(ceil_log2(255 * k * k + 1)), "centre": unsigned(8)}), self._lanes))
+        sums = stream.Signature(sums_layout).create()
+        map_beats(m, window.o, sums)
+        for lane in lanes:
             columns = window.o.p.data[lane]
-            box = Signal(range(255 * k * k + 1), name=f"box_sum_{lane}")
-            m.d.comb += box.eq(self._central_sum([columns[e].sum for e in range(k)], half))
-            p = columns[k // 2].centre
+            m.d.comb += [
+                sums.p.data[lane].box.eq(self._central_sum([columns[e].sum for e in range(k)],
+                                                            half)),
+                sums.p.data[lane].centre.eq(columns[k // 2].centre),
+            ]
+        m.submodules.sums = sums_reg = Register(sums_layout)
+        wiring.connect(m, sums, sums_reg.i)
+        marked = stream.Signature(self.o.p.shape()).create()
+        map_beats(m, sums_reg.o, marked)
+        for lane in lanes:
+            box, p = sums_reg.o.p.data[lane].box, sums_reg.o.p.data[lane].centre
 
             def marks(p, s):
                 # p <= round(S / k²) - c, without a divider.
@@ -109,6 +124,10 @@ class AdaptiveThreshold(wiring.Component):
 
             dark = marks(p, box)
             bright = marks(255 - p, 255 * k2 - box)
-            m.d.comb += self.o.p.data[lane].eq(
+            m.d.comb += marked.p.data[lane].eq(
                 (self.polarity[0] & dark) | (self.polarity[1] & bright))
+        m.submodules.out = out = Register(self.o.p.shape())
+        wiring.connect(m, marked, out.i)
+        wiring.connect(m, out.o, wiring.flipped(self.o))
+        m.d.comb += self.error.eq(window.error)
         return m
