@@ -215,8 +215,12 @@ def _build(args):
     print(f"bitstream {report['bitstream']}, report {Path(out) / 'report.json'}")
     failures = [f"{name} misses {report['target_mhz'][name]} MHz by {-slack} MHz"
                 for name, slack in report["slack_mhz"].items() if slack < 0]
-    failures += [f"{key} over budget by {-margin}"
-                 for key, margin in report.get("margin", {}).items() if margin < 0]
+    over = [f"{key} over budget by {-margin}"
+            for key, margin in report.get("margin", {}).items() if margin < 0]
+    if over and args.no_budget:
+        print(f"not within the data-sheet budget ({'; '.join(over)}), as --no-budget allows")
+    else:
+        failures += over
     if failures:
         print(f"lanner build: {args.board} fails: {'; '.join(failures)}", file=sys.stderr)
         return 1
@@ -294,6 +298,9 @@ def main(argv=None):
                        help="board (default: %(default)s)")
     build.add_argument("--out", type=Path,
                        help="output folder (default: lanner-out/build/BOARD)")
+    build.add_argument("--no-budget", action="store_true",
+                       help="do not fail when the design exceeds the board's data-sheet budget "
+                            "(timing still counts)")
     build.set_defaults(handler=_build)
     args = parser.parse_args(argv)
     try:

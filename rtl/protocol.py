@@ -213,16 +213,21 @@ class PacketDecoder(wiring.Component):
         m.d.comb += area.eq(head.width * head.height)
         expected = Mux(is_frame, Mux(bgr, area + (area << 1), area),
                        Mux(is_config, CONFIG.size, 0))
+        # The header's verdict, registered: the area product and the compares are a long path,
+        # so CHECK waits a cycle for it (``settling``) after the last header byte (timing).
         problem = Signal(8)
+        settling = Signal()
         with m.If(~(is_frame | is_config | is_reset)):
-            m.d.comb += problem.eq(Error.BAD_TYPE)
+            m.d.sync += problem.eq(Error.BAD_TYPE)
         with m.Elif(is_frame & (head.format > 1)):
-            m.d.comb += problem.eq(Error.BAD_FORMAT)
+            m.d.sync += problem.eq(Error.BAD_FORMAT)
         with m.Elif(is_frame & ((head.width == 0) | (head.width > self._max_width)
                                 | (head.height == 0) | (head.height > self._max_height))):
-            m.d.comb += problem.eq(Error.OVERSIZE)
+            m.d.sync += problem.eq(Error.OVERSIZE)
         with m.Elif(head.length != expected):
-            m.d.comb += problem.eq(Error.BAD_LENGTH)
+            m.d.sync += problem.eq(Error.BAD_LENGTH)
+        with m.Else():
+            m.d.sync += problem.eq(0)
 
         # Frame pixels: column and row of the next one, B and G of a BGR pixel so far.
         col = Signal(16)
@@ -273,11 +278,14 @@ class PacketDecoder(wiring.Component):
                     with m.If(count < HEADER.size - 2):
                         m.d.sync += crc.eq(crc16_byte(crc, byte))
                     with m.If(count == HEADER.size - 1):
+                        m.d.sync += settling.eq(1)
                         m.next = _State.CHECK
 
             with m.State(_State.CHECK):
-                m.d.comb += self.events.valid.eq(1)
-                with m.If(skipped != 0):
+                m.d.comb += self.events.valid.eq(~settling)
+                with m.If(settling):
+                    m.d.sync += settling.eq(0)
+                with m.Elif(skipped != 0):
                     m.d.comb += error(Error.RESYNC, detail=skipped)
                     with m.If(self.events.ready):
                         m.d.sync += skipped.eq(0)

@@ -3,7 +3,7 @@
 from amaranth.hdl import *
 from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
-from amaranth.utils import ceil_log2
+from amaranth.utils import bits_for, ceil_log2
 
 from ..golden.threshold import Polarity
 from .stream import Register, check_lanes, frame_layout, map_beats, pixel_layout
@@ -92,38 +92,42 @@ class AdaptiveThreshold(wiring.Component):
         half = Signal(range(k // 2 + 1))
         m.d.comb += half.eq(Mux(usable, self.window >> 1, k // 2))
         k2 = Signal(range(k * k + 1))
-        m.d.sync += k2.eq((2 * half + 1) * (2 * half + 1))
+        k2_511 = Signal(range(511 * k * k + 1))
+        m.d.sync += [k2.eq((2 * half + 1) * (2 * half + 1)),
+                     k2_511.eq(511 * (2 * half + 1) * (2 * half + 1))]
         m.submodules.window = window = WindowGenerator(
             unsigned(8), k=k, max_width=self._max_width, lanes=self._lanes,
             column=lambda pixels: self._column(pixels, half), column_shape=self._column_layout(k))
         wiring.connect(m, wiring.flipped(self.i), window.i)
-        # Two registers cut the long path: one behind the box sums, one behind the compares,
-        # so neither reaches into the window's or the consumer's logic (timing).
+        # Two registers cut the long path: one behind the box sums (and everything that does not
+        # need the multiplier), one behind the compares, so neither reaches into the window's or
+        # the consumer's logic (timing). p <= round(S / k²) - c, without a divider, is
+        # (2k²)(p + c) <= 2S + k²; bright pixels compare 255 - p with the sum 255k² - S.
         lanes = range(self._lanes)
-        sums_layout = frame_layout(data.ArrayLayout(data.StructLayout({
-            "box": unsigned(ceil_log2(255 * k * k + 1)), "centre": unsigned(8)}), self._lanes))
-        sums = stream.Signature(sums_layout).create()
-        map_beats(m, window.o, sums)
+        rhs = signed(bits_for(511 * k * k) + 1)
+        terms_layout = frame_layout(data.ArrayLayout(data.StructLayout({
+            "dark": signed(11), "dark_rhs": rhs, "bright": signed(11), "bright_rhs": rhs}),
+            self._lanes))
+        terms = stream.Signature(terms_layout).create()
+        map_beats(m, window.o, terms)
         for lane in lanes:
             columns = window.o.p.data[lane]
+            box = self._central_sum([columns[e].sum for e in range(k)], half)
+            p = columns[k // 2].centre
             m.d.comb += [
-                sums.p.data[lane].box.eq(self._central_sum([columns[e].sum for e in range(k)],
-                                                            half)),
-                sums.p.data[lane].centre.eq(columns[k // 2].centre),
+                terms.p.data[lane].dark.eq(p + self.c),
+                terms.p.data[lane].dark_rhs.eq(2 * box + k2),
+                terms.p.data[lane].bright.eq(255 - p + self.c),
+                terms.p.data[lane].bright_rhs.eq(k2_511 - 2 * box),
             ]
-        m.submodules.sums = sums_reg = Register(sums_layout)
-        wiring.connect(m, sums, sums_reg.i)
+        m.submodules.terms = terms_reg = Register(terms_layout)
+        wiring.connect(m, terms, terms_reg.i)
         marked = stream.Signature(self.o.p.shape()).create()
-        map_beats(m, sums_reg.o, marked)
+        map_beats(m, terms_reg.o, marked)
         for lane in lanes:
-            box, p = sums_reg.o.p.data[lane].box, sums_reg.o.p.data[lane].centre
-
-            def marks(p, s):
-                # p <= round(S / k²) - c, without a divider.
-                return (2 * k2) * (p + self.c) <= 2 * s + k2
-
-            dark = marks(p, box)
-            bright = marks(255 - p, 255 * k2 - box)
+            t = terms_reg.o.p.data[lane]
+            dark = (2 * k2) * t.dark <= t.dark_rhs
+            bright = (2 * k2) * t.bright <= t.bright_rhs
             m.d.comb += marked.p.data[lane].eq(
                 (self.polarity[0] & dark) | (self.polarity[1] & bright))
         m.submodules.out = out = Register(self.o.p.shape())

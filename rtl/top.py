@@ -28,7 +28,7 @@ from .kalman import KalmanFilter
 from .protocol import EventKind, PacketDecoder, RecordEncoder, RecordKind, config_layout
 from .roi import RoiCapture, window_layout
 from .segment import RoiSegment
-from .stream import Broadcast, pixel_layout
+from .stream import Broadcast, Register, pixel_layout
 from .threshold import AdaptiveThreshold
 from .window import check_positive, check_window_size
 
@@ -161,7 +161,11 @@ class Top(wiring.Component):
         m.submodules.segment = segment = RoiSegment(k=self._max_window, max_roi=roi)
         restart = Signal()
         m.submodules.kalman = kalman = ResetInserter(restart)(KalmanFilter())
-        wiring.connect(m, decoder.pixels, pixels.i)
+        # The decoder's pixel (a gray conversion after its replay ring) is registered before
+        # it fans out to the threshold and the ROI capture (timing).
+        m.submodules.pixels_reg = pixels_reg = Register(pixel_layout(8))
+        wiring.connect(m, decoder.pixels, pixels_reg.i)
+        wiring.connect(m, pixels_reg.o, pixels.i)
         wiring.connect(m, pixels.o[0], gray_roi.i)
         wiring.connect(m, pixels.o[1], threshold.i)
         wiring.connect(m, threshold.o, binary.i)

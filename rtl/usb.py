@@ -19,9 +19,11 @@ and the core's own clock.
 from importlib.metadata import version
 
 from amaranth.hdl import *
-from amaranth.lib import fifo, stream, wiring
+from amaranth.lib import fifo, wiring
 from usb_protocol.emitters import DeviceDescriptorCollection
 from usb_protocol.types import USBTransferType
+
+from .stream import Register
 
 __all__ = ["VID", "PID", "EP_OUT", "EP_IN", "INTERFACE", "MAX_PACKET", "MANUFACTURER", "PRODUCT",
            "RX_DEPTH", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbDevice"]
@@ -148,8 +150,11 @@ class UsbDevice(Elaboratable):
         m.submodules.tx = tx = fifo.AsyncFIFO(width=8, depth=self.tx_depth,
                                               w_domain=self.domain, r_domain="usb")
         m.submodules.core = core = self.core
+        # Block RAM outputs are slow: a register between the FIFO and the core (timing).
+        m.submodules.rx_reg = rx_reg = DomainRenamer(self.domain)(Register(8))
         m.d.comb += from_luna(out_ep.stream, rx.w_stream)
-        wiring.connect(m, rx.r_stream, core.i)
+        wiring.connect(m, rx.r_stream, rx_reg.i)
+        wiring.connect(m, rx_reg.o, core.i)
         wiring.connect(m, core.o, tx.w_stream)
         m.d.comb += to_luna(tx.r_stream, in_ep.stream)
         m.d.comb += [

@@ -95,3 +95,44 @@ def test_85f_comparison_elaborates():
     assert small.device == "LFE5U-85F-6BG381"
     plan = small.platform().prepare(small.design(), "lanner")
     assert 'SITE "M1"' in plan.files["lanner.lpf"] and 'SITE "L4"' in plan.files["lanner.lpf"]
+
+
+def canned_report(tmp_path, budget):
+    fields = parse_nextpnr_report(REPORT, budget)
+    return {"board": "Cynthion r1.4", "device": "LFE5U-12F-8BG256", **fields,
+            "bitstream": str(tmp_path / "lanner.bit")}
+
+
+@pytest.mark.parametrize("budget, flags, code, message", [
+    ({"lut4": 12_000}, [], 0, "within budget, margins: lut4 10023"),
+    ({"lut4": 1000}, [], 1, "cynthion fails: lut4 over budget by 977"),
+    ({"lut4": 1000}, ["--no-budget"], 0, "not within the data-sheet budget (lut4 over budget by 977)"),
+])
+def test_cli_build_exit_codes(monkeypatch, tmp_path, capsys, budget, flags, code, message):
+    # The flow itself is not run here: the CLI's verdict on a report.
+    import lanner.bitstream.build as flow
+    monkeypatch.setattr(flow, "build", lambda board, out: canned_report(tmp_path, budget))
+    assert main(["build", "--out", str(tmp_path), *flags]) == code
+    out, err = capsys.readouterr()
+    assert message in out + err
+    assert "1977 LUT4" in out and "usb 96.4/60.0 MHz" in out
+
+
+def test_cli_build_missed_timing(monkeypatch, tmp_path, capsys):
+    import lanner.bitstream.build as flow
+    report = canned_report(tmp_path, None)
+    report["slack_mhz"]["usb"] = -2.5
+    monkeypatch.setattr(flow, "build", lambda board, out: report)
+    assert main(["build", "--out", str(tmp_path), "--no-budget"]) == 1
+    assert "usb misses 60.0 MHz by 2.5 MHz" in capsys.readouterr().err
+
+
+def test_cli_build_tool_failure(monkeypatch, tmp_path, capsys):
+    import lanner.bitstream.build as flow
+
+    def fail(board, out):
+        raise BuildError("the build of cynthion failed (ERROR: boom); see build.log")
+    monkeypatch.setattr(flow, "build", fail)
+    assert main(["build", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "lanner build: error: the build of cynthion failed" in err
