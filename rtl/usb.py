@@ -19,14 +19,15 @@ and the core's own clock.
 from importlib.metadata import version
 
 from amaranth.hdl import *
-from amaranth.lib import fifo, wiring
+from amaranth.lib import fifo, stream, wiring
+from amaranth.lib.wiring import In, Out
 from usb_protocol.emitters import DeviceDescriptorCollection
 from usb_protocol.types import USBTransferType
 
 from .stream import Register
 
 __all__ = ["VID", "PID", "EP_OUT", "EP_IN", "INTERFACE", "MAX_PACKET", "MANUFACTURER", "PRODUCT",
-           "RX_DEPTH", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbDevice"]
+           "RX_DEPTH", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbBridge", "UsbDevice"]
 
 VID = 0x1209            # pid.codes
 PID = 0x0001            # pid.codes test PID
@@ -100,38 +101,78 @@ def to_luna(source, sink):
             sink.first.eq(0), sink.last.eq(0), source.ready.eq(sink.ready)]
 
 
+class UsbBridge(wiring.Component):
+    """A core in its own clock domain behind two ``AsyncFIFO``, its byte streams in ``usb``.
+
+    Parameters
+    ----------
+    core : wiring.Component
+        With ``i: In(stream.Signature(8))`` and ``o: Out(stream.Signature(8))`` (the top).
+    rx_depth : int
+        Bytes buffered towards the core (a power of 2): what covers the core's longest pause
+        at the USB rate (``docs/hardware.md``).
+    tx_depth : int
+        Bytes buffered from the core (a power of 2).
+    domain : str
+        The core's clock domain.
+
+    Members
+    -------
+    rx : ``In(stream.Signature(8))``
+        Bytes for the core, in the ``usb`` domain.
+    tx : ``Out(stream.Signature(8))``
+        The core's bytes, in the ``usb`` domain.
+    idle : ``Out(1)``
+        Nothing is waiting in ``tx`` (``usb`` domain).
+    """
+
+    def __init__(self, core, *, rx_depth=RX_DEPTH, tx_depth=TX_DEPTH, domain="sync"):
+        for name, depth in (("rx_depth", rx_depth), ("tx_depth", tx_depth)):
+            if not isinstance(depth, int) or depth < 2 or depth & (depth - 1):
+                raise ValueError(f"{name} must be a power of 2 of at least 2, not {depth!r}")
+        self._core = core
+        self._rx_depth = rx_depth
+        self._tx_depth = tx_depth
+        self._domain = domain
+        super().__init__({"rx": In(stream.Signature(8)), "tx": Out(stream.Signature(8)),
+                          "idle": Out(1)})
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.rx_fifo = rx = fifo.AsyncFIFO(width=8, depth=self._rx_depth,
+                                                   w_domain="usb", r_domain=self._domain)
+        m.submodules.tx_fifo = tx = fifo.AsyncFIFO(width=8, depth=self._tx_depth,
+                                                   w_domain=self._domain, r_domain="usb")
+        # Block RAM outputs are slow: a register between the FIFO and the core (timing).
+        m.submodules.rx_reg = rx_reg = DomainRenamer(self._domain)(Register(8))
+        m.submodules.core = core = self._core
+        wiring.connect(m, wiring.flipped(self.rx), rx.w_stream)
+        wiring.connect(m, rx.r_stream, rx_reg.i)
+        wiring.connect(m, rx_reg.o, core.i)
+        wiring.connect(m, core.o, tx.w_stream)
+        wiring.connect(m, tx.r_stream, wiring.flipped(self.tx))
+        m.d.comb += self.idle.eq(~tx.r_rdy)
+        return m
+
+
 class UsbDevice(Elaboratable):
     """LUNA's high-speed device on a ULPI PHY, carrying a core's byte streams.
 
-    Bulk OUT :data:`EP_OUT` → ``AsyncFIFO`` (``usb`` → ``domain``) → ``core.i``;
-    ``core.o`` → ``AsyncFIFO`` (``domain`` → ``usb``) → bulk IN :data:`EP_IN`. The control
-    endpoint serves :func:`descriptors`. The IN endpoint flushes a short packet whenever
-    nothing more is waiting, so a record reaches the host without waiting for 512 bytes.
+    Bulk OUT :data:`EP_OUT` → :class:`UsbBridge` → bulk IN :data:`EP_IN`. The control endpoint
+    serves :func:`descriptors`. The IN endpoint flushes a short packet whenever nothing more is
+    waiting, so a record reaches the host without waiting for 512 bytes.
 
     Parameters
     ----------
     bus : ULPI resource
         The PHY, as ``platform.request`` returns it.
-    core : wiring.Component
-        With ``i: In(stream.Signature(8))`` and ``o: Out(stream.Signature(8))`` (the top).
-    rx_depth : int
-        Bytes the OUT side buffers for the core (a power of 2), besides the endpoint's own
-        two packets: what covers the core's longest pause at the USB rate (``docs/hardware.md``).
-    tx_depth : int
-        Bytes buffered from the core for the IN endpoint (a power of 2).
-    domain : str
-        The core's clock domain.
+    core, rx_depth, tx_depth, domain
+        As for :class:`UsbBridge`.
     """
 
-    def __init__(self, bus, core, *, rx_depth=RX_DEPTH, tx_depth=TX_DEPTH, domain="sync"):
-        for name, depth in (("rx_depth", rx_depth), ("tx_depth", tx_depth)):
-            if not isinstance(depth, int) or depth < 2 or depth & (depth - 1):
-                raise ValueError(f"{name} must be a power of 2 of at least 2, not {depth!r}")
+    def __init__(self, bus, core, **bridge):
         self.bus = bus
-        self.core = core
-        self.rx_depth = rx_depth
-        self.tx_depth = tx_depth
-        self.domain = domain
+        self.bridge = UsbBridge(core, **bridge)
 
     def elaborate(self, platform):
         # LUNA still builds on Amaranth's deprecated Record: import it only for a real device.
@@ -144,21 +185,11 @@ class UsbDevice(Elaboratable):
         in_ep = USBStreamInEndpoint(endpoint_number=EP_IN & 0x7F, max_packet_size=MAX_PACKET)
         usb.add_endpoint(out_ep)
         usb.add_endpoint(in_ep)
-
-        m.submodules.rx = rx = fifo.AsyncFIFO(width=8, depth=self.rx_depth,
-                                              w_domain="usb", r_domain=self.domain)
-        m.submodules.tx = tx = fifo.AsyncFIFO(width=8, depth=self.tx_depth,
-                                              w_domain=self.domain, r_domain="usb")
-        m.submodules.core = core = self.core
-        # Block RAM outputs are slow: a register between the FIFO and the core (timing).
-        m.submodules.rx_reg = rx_reg = DomainRenamer(self.domain)(Register(8))
-        m.d.comb += from_luna(out_ep.stream, rx.w_stream)
-        wiring.connect(m, rx.r_stream, rx_reg.i)
-        wiring.connect(m, rx_reg.o, core.i)
-        wiring.connect(m, core.o, tx.w_stream)
-        m.d.comb += to_luna(tx.r_stream, in_ep.stream)
+        m.submodules.bridge = bridge = self.bridge
+        m.d.comb += from_luna(out_ep.stream, bridge.rx)
+        m.d.comb += to_luna(bridge.tx, in_ep.stream)
         m.d.comb += [
-            in_ep.flush.eq(~tx.r_rdy),
+            in_ep.flush.eq(bridge.idle),
             usb.connect.eq(1),
         ]
         return m

@@ -12,19 +12,19 @@ __all__ = ["send", "receive", "simulate_ports", "run_stream_kernel", "run_record
            "check_stream_kernel"]
 
 
-async def send(ctx, stream, layout, beats, rng, gap=0.0):
+async def send(ctx, stream, layout, beats, rng, gap=0.0, domain="sync"):
     """Drive ``beats`` into ``stream``, idling a cycle before a beat with probability ``gap``."""
     for beat in beats:
         ctx.set(stream.valid, 0)
         while rng.random() < gap:
-            await ctx.tick()
+            await ctx.tick(domain)
         ctx.set(Value.cast(stream.payload), pack(layout, beat))
         ctx.set(stream.valid, 1)
-        await ctx.tick().until(stream.ready)
+        await ctx.tick(domain).until(stream.ready)
     ctx.set(stream.valid, 0)
 
 
-async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000):
+async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000, domain="sync"):
     """Collect up to ``count`` beats from ``stream``, refusing each cycle with probability ``gap``.
 
     Stops early after ``idle_limit`` cycles without a transfer, so a stuck kernel fails its check
@@ -34,7 +34,8 @@ async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000):
     while len(beats) < count and idle < idle_limit:
         ready = rng.random() >= gap
         ctx.set(stream.ready, ready)
-        _, _, valid, payload = await ctx.tick().sample(stream.valid, Value.cast(stream.payload))
+        _, _, valid, payload = await ctx.tick(domain).sample(stream.valid,
+                                                              Value.cast(stream.payload))
         if ready and valid:
             beats.append(unpack(layout, payload))
             idle = 0

@@ -14,7 +14,7 @@ import pytest
 from lanner.bitstream.boards import TARGETS, target
 from lanner.bitstream.build import BuildError, parse_nextpnr_report
 from lanner.host.cli import main
-from lanner.rtl.usb import UsbDevice
+from lanner.rtl.usb import UsbBridge
 
 # nextpnr-ecp5's --report of a Cynthion build (LUNA's device and a loopback core).
 REPORT = json.loads((Path(__file__).parent / "data" / "nextpnr-report.json").read_text())
@@ -67,9 +67,9 @@ def test_cynthion_target_is_the_12f_within_its_data_sheet():
 
 
 @pytest.mark.parametrize("depth", [0, 1, 3, 1000, "8"])
-def test_usb_device_fifo_depths(depth):
+def test_usb_bridge_fifo_depths(depth):
     with pytest.raises(ValueError, match="rx_depth must be a power of 2 of at least 2"):
-        UsbDevice(None, None, rx_depth=depth)
+        UsbBridge(None, rx_depth=depth)
 
 
 def test_usb_device_elaborates_on_cynthion():

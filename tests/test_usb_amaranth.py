@@ -1,0 +1,52 @@
+"""The USB device's data path in Amaranth's simulator: host bytes cross from LUNA's ``usb``
+domain through the AsyncFIFOs into a small top in a clock of another frequency, and its records
+come back equal to the golden device's, under random gaps on both sides."""
+
+import random
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from lanner.golden.protocol import frame_packet, reset_packet
+from lanner.golden.top import Device
+from lanner.rtl.top import Top
+from lanner.rtl.usb import UsbBridge
+from lanner.sim.amaranth_stream import receive, send
+
+BUILD = dict(max_width=16, max_height=8, max_roi=8, max_window=3)
+
+
+def stream_bytes(seed):
+    rng = np.random.default_rng(seed)
+    frames = []
+    for n in range(2):
+        frame = rng.integers(150, 170, (8, 16), dtype=np.uint8)
+        frame[3:5, 5 + n:8 + n] = 40                       # a dark target
+        frames.append(frame_packet(frame, n))
+    return b"".join(frames) + reset_packet(2)
+
+
+@pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(1, 60, 47), (2, 60, 75)])
+def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
+    data = stream_bytes(seed)
+    expected = Device(**BUILD).feed(data)
+    dut = UsbBridge(Top(**BUILD), rx_depth=64, tx_depth=16)
+    rng = random.Random(seed)
+    got = []
+
+    async def host_out(ctx):
+        await send(ctx, dut.rx, 8, list(data), rng, 0.3, domain="usb")
+
+    async def host_in(ctx):
+        got.extend(await receive(ctx, dut.tx, 8, len(expected), random.Random(seed + 1), 0.3,
+                                 idle_limit=20_000, domain="usb"))
+        assert ctx.get(dut.idle)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6 / usb_mhz, domain="usb")
+    sim.add_clock(1e-6 / sync_mhz, domain="sync")
+    sim.add_testbench(host_out, background=True)
+    sim.add_testbench(host_in)
+    sim.run()
+    assert bytes(got) == expected
