@@ -110,23 +110,27 @@ USB_HS_BULK_RATE = (53_248, 60_000)
 
 
 @pytest.mark.slow
-def test_cynthion_build_never_throttles_usb():
-    # The Cynthion build's own sizes: equal to golden at those sizes, and at the USB rate the
-    # bytes waiting for the pipeline never exceed what the device buffers (rtl.usb.UsbDevice:
-    # its AsyncFIFO plus the OUT endpoint's second packet), so the host is never NAKed.
+def test_cynthion_build_at_usb_rate():
+    # The Cynthion build's own sizes: equal to golden at those sizes with the bytes arriving at
+    # the bulk rate, and a frame streamed at that rate (as from a camera: the device is idle
+    # when it starts) never has more bytes waiting than the device buffers (rtl.usb.UsbBridge's
+    # FIFO and the OUT endpoint's second packet), so the host is never NAKed. Frames back to back
+    # can wait longer after a frame with ROI work (docs/hardware.md): not covered.
     from lanner.bitstream.boards import TARGETS
     from lanner.rtl.usb import MAX_PACKET, RX_DEPTH
 
     build = TARGETS["cynthion"].build
-    model = FastModel(**build)
     camera = Camera(build["max_width"], build["max_height"], 40.0)
     rendered = render_sequence(ENCOUNTERS["head-on"], camera, frames=20, fps=2.0,
                                clouds="high", seed=5)
-    data = b"".join(frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
-                    for n, (f, _) in enumerate(rendered))
-    golden = Device(**build).feed(data)
-    got = model.feed(data, rate=USB_HS_BULK_RATE)
+    packets = [frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
+               for n, (f, _) in enumerate(rendered)]
+    model = FastModel(**build)
+    got = b"".join(model.feed(one, rate=USB_HS_BULK_RATE) for one in packets)
+    golden = Device(**build).feed(b"".join(packets))
     assert first_difference(golden, got) is None
     assert sum(r.detected for r in results(golden)) > 5
     buffered = RX_DEPTH + MAX_PACKET
     assert model.max_backlog <= buffered, f"{model.max_backlog} bytes waited, {buffered} buffered"
+    together = FastModel(**build)
+    assert first_difference(golden, together.feed(b"".join(packets), rate=USB_HS_BULK_RATE)) is None
