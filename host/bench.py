@@ -57,12 +57,9 @@ def _cocotb_rate():
     from ..golden.protocol import frame_packet
     from ..rtl.top import Top
     from ..sim import runner
-    from ..sim.fast import _cache_root, _digest
 
-    build_dir = _cache_root().parent / "cocotb" / _digest(COCOTB_BUILD)
-    build = runner.VerilatorBuild("top", build_dir / "top.v", build_dir)
-    if not (build_dir / "top").is_file():
-        build = runner.build(Top(**COCOTB_BUILD), "top", build_dir)
+    build = runner.cached_build(Top, "top", COCOTB_BUILD)
+    build_dir = build.build_dir
     image = np.random.default_rng(0).integers(0, 256, COCOTB_FRAME, dtype=np.uint8)
     run_dir = build_dir / "throughput"
     run_dir.mkdir(parents=True, exist_ok=True)

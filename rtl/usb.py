@@ -68,6 +68,10 @@ def descriptors(serial=None):
         device.iProduct = PRODUCT
         device.iSerialNumber = serial
         device.bNumConfigurations = 1
+    # A high-speed device describes its full-speed self too (USB 2.0 §9.6.2): bLength 10,
+    # DEVICE_QUALIFIER, bcdUSB 2.00, no class, 64-byte EP0, one configuration. Raw bytes:
+    # usb_protocol's format says bLength 9. LUNA's control endpoint serves the whole collection.
+    collection.add_descriptor(bytes([10, 6, 0x00, 0x02, 0, 0, 0, 64, 1, 0]))
     with collection.ConfigurationDescriptor() as configuration:
         configuration.bConfigurationValue = 1
         with configuration.InterfaceDescriptor() as interface:

@@ -14,7 +14,7 @@ from xml.etree import ElementTree
 from .export import export_verilog
 from .toolchain import tool_environ, use_project_tools
 
-__all__ = ["VerilatorBuild", "SimulationFailed", "build", "run", "lint"]
+__all__ = ["VerilatorBuild", "SimulationFailed", "build", "cached_build", "run", "lint"]
 
 # Amaranth's Verilog trips Verilator's width warnings; everything else stays fatal in `lint`.
 _WIDTH_WARNINGS = ["-Wno-WIDTHEXPAND", "-Wno-WIDTHTRUNC", "-Wno-WIDTH"]
@@ -51,6 +51,21 @@ def build(component, name, build_dir):
             log_file=build_dir / "build.log",
         )
     return VerilatorBuild(name, source, build_dir)
+
+
+def cached_build(make, name, params):
+    """The build of ``make(**params)``, made once per gateware version and parameters in the
+    user's cache (``~/.cache/lanner/cocotb/``, keyed like the fast model's), so that ``lanner
+    bench`` and the top's cocotb tests share one Verilator build."""
+    from .fast import _cache_root, _digest
+
+    build_dir = (_cache_root().parent / "cocotb" / _digest(params)).resolve()
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / ".cached", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if (build_dir / name).is_file():
+            return VerilatorBuild(name, build_dir / f"{name}.v", build_dir)
+        return build(make(**params), name, build_dir)
 
 
 def _failures(results_xml):

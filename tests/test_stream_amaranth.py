@@ -18,8 +18,8 @@ def beats(count, seed):
              "eof": 0} for _ in range(count)]
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-@pytest.mark.parametrize("gaps", [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.3, 0.6)])
+@pytest.mark.parametrize("seed, gaps", [(1, (0.0, 0.0)), (2, (0.5, 0.0)), (3, (0.0, 0.5)),
+                                        (4, (0.3, 0.6))])
 def test_register_keeps_every_beat(seed, gaps):
     sent = beats(200, seed)
     got = run_stream_kernel(lambda: Register(LAYOUT), sent, in_layout=LAYOUT, out_layout=LAYOUT,

@@ -7,18 +7,19 @@ import pytest
 from lanner.golden.protocol import config_packet, frame_packet
 from lanner.golden.system import Config
 from lanner.golden.top import Device
+from lanner.host.bench import COCOTB_BUILD
 from lanner.rtl.top import Top
 from lanner.sim import runner
 from packet_streams import packet_stream
 from synthetic import moving_target
 
 MODULE = "lanner.sim.testbench.top"
-BUILD = dict(max_width=64, max_height=64, max_roi=32, max_window=9)
+BUILD = COCOTB_BUILD           # lanner bench's: one Verilator build serves both
 
 
 @pytest.fixture(scope="module")
-def top_build(build_root):
-    return runner.build(Top(**BUILD), "top", build_root / "top")
+def top_build():
+    return runner.cached_build(Top, "top", BUILD)
 
 
 def _run(top_build, build_root, name, data, flip=False):

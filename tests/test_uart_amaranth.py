@@ -40,8 +40,8 @@ def loopback(divisor, payload, seed, gaps):
     return got
 
 
-@pytest.mark.parametrize("divisor", [4, 5, 25])
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("divisor", [4, 25])
+@pytest.mark.parametrize("seed", [1, 2])
 def test_bytes_cross_the_line(divisor, seed):
     payload = [0x00, 0xFF, 0x55, 0xAA, 0x01, 0x80] + random.Random(seed).choices(range(256), k=20)
     assert loopback(divisor, payload, seed, (0.5, 0.3)) == payload

@@ -5,6 +5,7 @@ from importlib.metadata import version
 
 import cv2
 import pytest
+import usb.control
 import usb.core
 import usb.util
 
@@ -18,6 +19,8 @@ from lanner.rtl.usb import EP_IN, EP_OUT, MANUFACTURER, MAX_PACKET, PID, PRODUCT
 from lanner.sim.fast import FastModel
 from lanner.sim.usb_backend import SimulatedBackend
 from synthetic import moving_target
+
+DEVICE_QUALIFIER = 6          # descriptor type (USB 2.0 table 9-5)
 
 
 class UnplugAfter:
@@ -52,7 +55,9 @@ def test_pyusb_enumerates_the_gateware_descriptors():
         assert usb.util.endpoint_type(endpoint.bmAttributes) == usb.util.ENDPOINT_TYPE_BULK
         assert endpoint.wMaxPacketSize == MAX_PACKET
     assert usb.util.endpoint_direction(EP_IN) == usb.util.ENDPOINT_IN
-
+    # A high-speed device describes its full-speed self: bcdUSB 2.00, one configuration.
+    qualifier = usb.control.get_descriptor(device, 10, DEVICE_QUALIFIER, 0)
+    assert bytes(qualifier) == bytes([10, 6, 0x00, 0x02, 0, 0, 0, 64, 1, 0])
 
 def test_session_over_usb_gives_the_golden_records():
     frames, _ = moving_target(frames=9)
