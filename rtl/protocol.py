@@ -217,6 +217,8 @@ class PacketDecoder(wiring.Component):
         # so CHECK waits a cycle for it (``settling``) after the last header byte (timing).
         problem = Signal(8)
         settling = Signal()
+        good = Signal()                 # the trailer's verdict, registered
+        config_ok = Signal()
         with m.If(~(is_frame | is_config | is_reset)):
             m.d.sync += problem.eq(Error.BAD_TYPE)
         with m.Elif(is_frame & (head.format > 1)):
@@ -353,22 +355,27 @@ class PacketDecoder(wiring.Component):
                 with m.If(take):
                     m.d.sync += [trailer.word_select(count, 8).eq(byte), count.eq(count + 1)]
                     with m.If(count == TRAILER.size - 1):
+                        m.d.sync += settling.eq(1)
                         m.next = _State.VERDICT
 
             with m.State(_State.VERDICT):
-                good = (trailer == Cat(_le(END), payload_crc))
-                m.d.comb += [self.events.valid.eq(1), event.seq.eq(head.seq)]
+                # The trailer's and the configuration's checks are registered first, as the
+                # header's are (timing): the controller branches on the event's kind.
+                with m.If(settling):
+                    m.d.sync += [settling.eq(0), good.eq(trailer == Cat(_le(END), payload_crc)),
+                                 config_ok.eq(self._config_ok(staged))]
+                m.d.comb += [self.events.valid.eq(~settling), event.seq.eq(head.seq)]
                 with m.If(is_frame):
                     m.d.comb += event.kind.eq(Mux(good, EventKind.COMMIT, EventKind.DROP))
                 with m.Elif(~good):
                     m.d.comb += error(Error.BAD_TRAILER, head.seq)
                 with m.Elif(is_reset):
                     m.d.comb += event.kind.eq(EventKind.RESET)
-                with m.Elif(self._config_ok(staged)):
+                with m.Elif(config_ok):
                     m.d.comb += event.kind.eq(EventKind.CONFIG)
                 with m.Else():
                     m.d.comb += error(Error.BAD_CONFIG, head.seq)
-                with m.If(self.events.ready):
+                with m.If(self.events.valid & self.events.ready):
                     with m.If(~good):
                         # Hunt again from the trailer's first byte.
                         m.d.sync += rd.eq(rd - TRAILER.size)

@@ -84,7 +84,8 @@ class RoiCapture(wiring.Component):
         phase = Signal(_Phase)
 
         # --- capture ---------------------------------------------------------------------------
-        m.d.comb += i.ready.eq((phase == _Phase.CAPTURE) & ~self.captured.valid)
+        finishing = Signal()            # the frame has ended: the record is worked out next
+        m.d.comb += i.ready.eq((phase == _Phase.CAPTURE) & ~self.captured.valid & ~finishing)
         accept = i.valid & i.ready
         follow(m, position, i)
         m.d.comb += self.error.eq(position.error)
@@ -124,20 +125,27 @@ class RoiCapture(wiring.Component):
                 with m.If(row_hit | inside):
                     m.d.sync += row_base.eq(cur_row_base + roi)
 
-        # At the end: the stored window, clamped to the frame (width from the first line).
-        width = Mux(position.first_line, position.x, position.last_x) + 1
-        height = position.y + 1
-        cx0 = Mux(cur_x0 < 0, 0, cur_x0)
-        cy0 = Mux(cur_y0 < 0, 0, cur_y0)
-        cx1 = Mux(cur_x1 > width, width, cur_x1)
-        cy1 = Mux(cur_y1 > height, height, cur_y1)
+        # At the end: the stored window, clamped to the frame (width from the first line). A
+        # cycle after the last pixel, from registers only: the window's adders stay out of the
+        # path (timing).
+        end_width = Signal(range(self._max_width + 1))
+        end_height = Signal(range(self._max_height + 1))
+        with m.If(position.done):
+            m.d.sync += [finishing.eq(1),
+                         end_width.eq(Mux(position.first_line, position.x, position.last_x) + 1),
+                         end_height.eq(position.y + 1)]
+        cx0 = Mux(x0 < 0, 0, x0)
+        cy0 = Mux(y0 < 0, 0, y0)
+        cx1 = Mux(x1 > end_width, end_width, x1)
+        cy1 = Mux(y1 > end_height, end_height, y1)
         empty = (cx1 <= cx0) | (cy1 <= cy0)
         size_w = Signal.like(self.captured.p.w)
         size_h = Signal.like(self.captured.p.h)
         with m.If(self.captured.ready):
             m.d.sync += self.captured.valid.eq(0)
-        with m.If(position.done):
+        with m.If(finishing):
             m.d.sync += [
+                finishing.eq(0),
                 self.captured.valid.eq(1),
                 self.captured.p.x.eq(Mux(empty, 0, cx0)),
                 self.captured.p.y.eq(Mux(empty, 0, cy0)),
