@@ -224,7 +224,7 @@ def _build(args):
     if failures:
         print(f"lanner build: {args.board} fails: {'; '.join(failures)}", file=sys.stderr)
         return 1
-    if "margin" in report:
+    if report.get("budget_met"):
         print("within budget, margins: "
               + ", ".join(f"{key} {margin}" for key, margin in report["margin"].items()))
     return 0

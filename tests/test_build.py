@@ -116,6 +116,7 @@ def test_cli_build_exit_codes(monkeypatch, tmp_path, capsys, budget, flags, code
     out, err = capsys.readouterr()
     assert message in out + err
     assert "1977 LUT4" in out and "usb 96.4/60.0 MHz" in out
+    assert ("within budget" in out) == (budget["lut4"] >= 1977)
 
 
 def test_cli_build_missed_timing(monkeypatch, tmp_path, capsys):
