@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from lanner.bitstream.boards import TARGETS, target
+import lanner.bitstream.build as flow
 from lanner.bitstream.build import BuildError, parse_nextpnr_report
 from lanner.host.cli import main
 from lanner.rtl.usb import UsbBridge
@@ -110,7 +111,6 @@ def canned_report(tmp_path, budget):
 ])
 def test_cli_build_exit_codes(monkeypatch, tmp_path, capsys, budget, flags, code, message):
     # The flow itself is not run here: the CLI's verdict on a report.
-    import lanner.bitstream.build as flow
     monkeypatch.setattr(flow, "build", lambda board, out: canned_report(tmp_path, budget))
     assert main(["build", "--out", str(tmp_path), *flags]) == code
     out, err = capsys.readouterr()
@@ -120,7 +120,6 @@ def test_cli_build_exit_codes(monkeypatch, tmp_path, capsys, budget, flags, code
 
 
 def test_cli_build_missed_timing(monkeypatch, tmp_path, capsys):
-    import lanner.bitstream.build as flow
     report = canned_report(tmp_path, None)
     report["slack_mhz"]["usb"] = -2.5
     monkeypatch.setattr(flow, "build", lambda board, out: report)
@@ -129,8 +128,6 @@ def test_cli_build_missed_timing(monkeypatch, tmp_path, capsys):
 
 
 def test_cli_build_tool_failure(monkeypatch, tmp_path, capsys):
-    import lanner.bitstream.build as flow
-
     def fail(board, out):
         raise BuildError("the build of cynthion failed (ERROR: boom); see build.log")
     monkeypatch.setattr(flow, "build", fail)
