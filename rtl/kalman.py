@@ -1,10 +1,13 @@
 """Fixed-point Kalman tracker block, the twin of :mod:`lanner.golden.kalman`.
 
 One measurement (or a miss) in per frame, one prediction for the next frame out. The three axes
-are processed one after the other by one datapath: a time-shared 33 × 33 signed multiplier
-(operands registered, product registered: three cycles per product) and one restoring divider
-for the reciprocal 1/S of each axis update (32 cycles). The arithmetic, rounding and saturation
-are exactly those of the golden model, step for step.
+are processed one after the other by one datapath: a restoring divider for the reciprocal 1/S of
+each axis update (32 cycles), and one step unit, ``dest = clamp(base ± round(a·b / 2**shift))``,
+on a time-shared 33 × 33 signed multiplier (operands registered, product registered: three
+cycles per step). Both the update and the prediction are lists of such steps; the prediction's
+sums are products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is ``a·2**j``, or ``a``
+rounded by ``-j`` bits), so one adder and one clamp serve every state change. The arithmetic,
+rounding and saturation are exactly those of the golden model, step for step.
 """
 
 from amaranth.hdl import *
@@ -12,6 +15,8 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..golden.kalman import F_COV, F_GAIN, P_MAX, WORD, Status
+
+P_BITS = 24                     # P_MAX = 2**P_BITS - 1
 
 __all__ = ["KalmanFilter", "measurement_layout", "prediction_layout"]
 
@@ -24,36 +29,62 @@ prediction_layout = data.StructLayout({
     "status": unsigned(2), "misses": unsigned(8), "saturated": unsigned(3),
 })
 
-# Products of an axis update: (destination, operand a, operand b, shift), in order.
-_PRODUCTS = [
-    ("k0", "p00", "inv", F_COV), ("k1", "p01", "inv", F_COV),
-    ("p", "k0", "e", F_GAIN), ("v", "k1", "e", F_GAIN),
-    ("p00", "k0", "p00", F_GAIN), ("p01", "k0", "p01", F_GAIN), ("p11", "k1", "p01", F_GAIN),
+# The steps of an axis, run in order: (destination, base, operand a, operand b, shift, subtract).
+# The destination is a state word (clamped as a word, or as a variance for P00 and P11), a gain,
+# or the unclamped accumulator ``acc`` of a longer sum; a base of None is 0. The state is updated
+# in place, so P11 goes before P01, whose old value it reads.
+_ONE = 1 << F_GAIN                      # a·_ONE, rounded by F_GAIN, is a
+_UPDATE = [
+    ("k0", None, "p00", "inv", F_COV, False),
+    ("k1", None, "p01", "inv", F_COV, False),
+    ("p", "p", "k0", "e", F_GAIN, False),
+    ("v", "v", "k1", "e", F_GAIN, False),
+    ("p00", "p00", "k0", "p00", F_GAIN, True),
+    ("p11", "p11", "k1", "p01", F_GAIN, True),
+    ("p01", "p01", "k0", "p01", F_GAIN, True),
 ]
+_PREDICT = [
+    ("p", "p", "v", _ONE, F_GAIN, False),                 # p + v
+    ("acc", "p00", "p01", 2 * _ONE, F_GAIN, False),       # P00 + 2·P01 + P11 + round(q/4)
+    ("acc", "acc", "p11", _ONE, F_GAIN, False),
+    ("p00", "acc", "q", _ONE >> 2, F_GAIN, False),
+    ("acc", "p01", "p11", _ONE, F_GAIN, False),           # P01 + P11 + round(q/2)
+    ("p01", "acc", "q", _ONE >> 1, F_GAIN, False),
+    ("p11", "p11", "q", _ONE, F_GAIN, False),             # P11 + q
+]
+_STEPS = _UPDATE + _PREDICT
 
 
-class _State(enum.Enum, shape=3):
+class _State(enum.Enum, shape=2):
     WAIT = 0
     DIVIDE = 1
-    MULTIPLY = 2
-    PREDICT = 3
-    OUTPUT = 4
+    STEPS = 2
+    OUTPUT = 3
 
 
-def _clamp(value, low, high, flag_on_low=True):
-    """``value`` clamped to [low, high], and whether it was clamped (as an overflow)."""
-    clamped = Mux(value > high, high, Mux(value < low, low, value))
-    flag = (value > high) | ((value < low) if flag_on_low else 0)
-    return clamped, flag
+def _outside(value, n):
+    """Whether the signed ``value`` is above 2**n - 1, and whether below -2**n.
+
+    Read from its top bits: a comparator against a constant would be a carry chain (LUTs).
+    """
+    value = Value.cast(value)
+    assert value.shape().signed and len(value) > n + 1
+    sign, upper = value[-1], value[n:-1]
+    return ~sign & upper.any(), sign & ~upper.all()
 
 
 def _word(value):
-    return _clamp(value, -(1 << (WORD - 1)), (1 << (WORD - 1)) - 1)
+    """``value`` saturated to a signed word, and whether it was."""
+    above, below = _outside(value, WORD - 1)
+    return Mux(above, (1 << (WORD - 1)) - 1, Mux(below, -(1 << (WORD - 1)), value)), above | below
 
 
 def _variance(value):
-    # A variance an LSB below 0 from rounding is floored silently; only overflow flags.
-    return _clamp(value, 0, P_MAX, flag_on_low=False)
+    """``value`` clamped to [0, P_MAX], and whether it overflowed: a variance an LSB below 0
+    from rounding is floored silently."""
+    assert P_MAX == (1 << P_BITS) - 1
+    above, _ = _outside(value, P_BITS)
+    return Mux(above, P_MAX, Mux(value[-1], 0, value)), above
 
 
 def _round_shift(value, shift):
@@ -104,9 +135,11 @@ class KalmanFilter(wiring.Component):
         r_raw = Mux(axis == 2, self.r_wing, self.r)
         r = Mux(r_raw == 0, 1, r_raw)
 
-        # Working values of an update.
+        # Working values of an update, and the accumulator of the prediction's longer sums
+        # (partial sums of words and variances: well within 35 bits).
         work = {name: Signal(signed(WORD), name=f"work_{name}") for name in ("k0", "k1", "e")}
-        new = {name: Signal(signed(WORD), name=f"new_{name}") for name in names}
+        acc = Signal(signed(WORD + 3))
+        update = Signal()                   # this step updates with a measurement
 
         # --- divider: inv = (2**32 - 1) // (P00 + r), one quotient bit per cycle ---------------
         divisor = Signal(26)
@@ -114,35 +147,32 @@ class KalmanFilter(wiring.Component):
         quotient = Signal(WORD)
         bit = Signal(range(WORD + 1))
 
-        # --- multiplier: operands, product, then the product's use ----------------------------
+        # --- the step unit: operands, product, then dest = clamp(base ± rounded product) --------
         mul_a = Signal(signed(WORD + 1))
         mul_b = Signal(signed(WORD + 1))
         product = Signal(signed(2 * WORD + 2))
-        step = Signal(range(len(_PRODUCTS)))
+        step = Signal(range(len(_STEPS)))
         phase = Signal(2)       # 0 operands, 1 product, 2 use
+        source = {**cur, **work, "inv": quotient, "q": q, "acc": acc}
 
-        operand = {**cur, **work}
-
-        # One adder and one clamp serve every product's use (phase 2), chosen by the step:
-        # K = term; p, v += term; P01 -= term; P00, P11 -= term as variances.
-        gains = Signal()                    # the steps of K, the products shifted by F_COV
-        m.d.comb += gains.eq(step < 2)
-        term = Mux(gains, _round_shift(product, F_COV), _round_shift(product, F_GAIN))
-        base = Signal(signed(WORD))
+        shift_cov = Signal()
+        base = Signal.like(acc)
         subtract = Signal()
         variance = Signal()
         with m.Switch(step):
-            for n, (dest, _, _, _) in enumerate(_PRODUCTS):
+            for n, (dest, base_name, a, b, shift, minus) in enumerate(_STEPS):
                 with m.Case(n):
-                    m.d.comb += [base.eq(0 if dest in ("k0", "k1") else cur[dest]),
-                                 subtract.eq(dest in ("p00", "p01", "p11")),
+                    m.d.comb += [base.eq(0 if base_name is None else source[base_name]),
+                                 shift_cov.eq(shift == F_COV), subtract.eq(minus),
                                  variance.eq(dest in ("p00", "p11"))]
-        total = Mux(subtract, base - term, base + term)
-        high = Mux(variance, P_MAX, (1 << (WORD - 1)) - 1)
-        low = Mux(variance, 0, -(1 << (WORD - 1)))
-        result = Mux(total > high, high, Mux(total < low, low, total))
-        over = (total > high) | ((total < low) & ~variance)
-        settle = {**work, **new}
+        # The rounded term, plus or minus, with one adder: (v + 2**(s-1)) >> s == ((v >> (s-1))
+        # + 1) >> 1, and -((u + 1) >> 1) == (~u + 1) >> 1.
+        halved = Mux(shift_cov, product >> (F_COV - 1), product >> (F_GAIN - 1))
+        total = base + ((Mux(subtract, ~halved, halved) + 1) >> 1)
+        as_variance, variance_over = _variance(total)
+        as_word, word_over = _word(total)
+        result = Mux(variance, as_variance, as_word)
+        over = Mux(variance, variance_over, word_over)
         m.d.comb += self.meas.ready.eq(state == _State.WAIT)
         m.d.comb += [self.pred.p.x.eq(regs[0]["p"]), self.pred.p.y.eq(regs[1]["p"]),
                      self.pred.p.wing.eq(regs[2]["p"]),
@@ -163,6 +193,7 @@ class KalmanFilter(wiring.Component):
                                  axis.eq(0), saturated.eq(0)]
                     with m.If(meas.valid):
                         m.d.sync += [status.eq(Status.TRACKING), misses.eq(0), tracking.eq(1)]
+                        m.d.sync += update.eq(tracking)
                         with m.If(tracking):
                             m.d.sync += state.eq(_State.DIVIDE)
                         with m.Else():
@@ -171,7 +202,7 @@ class KalmanFilter(wiring.Component):
                                 m.d.sync += [reg["p"].eq(value), reg["v"].eq(0),
                                              reg["p00"].eq(Mux(r_n == 0, 1, r_n)), reg["p01"].eq(0),
                                              reg["p11"].eq(self.v_var)]
-                            m.d.sync += state.eq(_State.PREDICT)
+                            m.d.sync += [state.eq(_State.STEPS), step.eq(len(_UPDATE))]
                     with m.Elif(tracking):
                         missed = Mux(misses == 255, 255, misses + 1)
                         with m.If(missed > self.miss_limit):
@@ -181,10 +212,11 @@ class KalmanFilter(wiring.Component):
                                 m.d.sync += [reg[name].eq(0) for name in names]
                         with m.Else():
                             m.d.sync += [status.eq(Status.COASTING), misses.eq(missed),
-                                         state.eq(_State.PREDICT)]
+                                         update.eq(0), state.eq(_State.STEPS),
+                                         step.eq(len(_UPDATE))]
                     with m.Else():
                         m.d.sync += [status.eq(Status.IDLE), state.eq(_State.OUTPUT)]
-                    m.d.sync += [divisor.eq(0), bit.eq(WORD)]
+                    m.d.sync += [divisor.eq(0), bit.eq(WORD), phase.eq(0)]
 
             with m.Case(_State.DIVIDE):
                 with m.If(bit == WORD):
@@ -199,55 +231,44 @@ class KalmanFilter(wiring.Component):
                     m.d.sync += [remainder.eq(Mux(fits, trial - divisor, trial)),
                                  quotient.eq(Cat(fits, quotient))]
                     with m.If(bit == 0):
-                        m.d.sync += [state.eq(_State.MULTIPLY), step.eq(0), phase.eq(0)]
+                        m.d.sync += [state.eq(_State.STEPS), step.eq(0), phase.eq(0)]
                     with m.Else():
                         m.d.sync += bit.eq(bit - 1)
 
-            with m.Case(_State.MULTIPLY):
+            with m.Case(_State.STEPS):
                 with m.Switch(step):
-                    for n, (dest, a, b, _) in enumerate(_PRODUCTS):
+                    for n, (dest, _, a, b, _, _) in enumerate(_STEPS):
                         with m.Case(n):
-                            src_a = operand[a]
-                            src_b = quotient if b == "inv" else operand[b]   # 1/S, unsigned
                             with m.If(phase == 0):
-                                m.d.sync += [mul_a.eq(src_a), mul_b.eq(src_b), phase.eq(1)]
+                                m.d.sync += [mul_a.eq(source[a]),
+                                             mul_b.eq(b if isinstance(b, int) else source[b]),
+                                             phase.eq(1)]
                             with m.Elif(phase == 1):
                                 # Only here: a simulator need not multiply every cycle.
                                 m.d.sync += [product.eq(mul_a * mul_b), phase.eq(2)]
                             with m.Else():
-                                m.d.sync += settle[dest].eq(result)
-                                flag(over)
                                 m.d.sync += phase.eq(0)
-                                if n == len(_PRODUCTS) - 1:
-                                    # All products of this axis done: commit its new state.
-                                    for name in names:
-                                        src = result if name == dest else new[name]
+                                if dest == "acc":
+                                    m.d.sync += acc.eq(total)
+                                else:
+                                    flag(over)
+                                    if dest in work:
+                                        m.d.sync += work[dest].eq(result)
+                                    else:
                                         for k, reg in enumerate(regs):
                                             with m.If(axis == k):
-                                                m.d.sync += reg[name].eq(src)
+                                                m.d.sync += reg[dest].eq(result)
+                                if n != len(_STEPS) - 1:
+                                    m.d.sync += step.eq(n + 1)
+                                else:
+                                    # This axis is done: the next one, or the prediction is out.
                                     with m.If(axis == 2):
-                                        m.d.sync += [state.eq(_State.PREDICT), axis.eq(0)]
-                                    with m.Else():
+                                        m.d.sync += [state.eq(_State.OUTPUT), axis.eq(0)]
+                                    with m.Elif(update):
                                         m.d.sync += [state.eq(_State.DIVIDE), bit.eq(WORD),
                                                      axis.eq(axis + 1)]
-                                else:
-                                    m.d.sync += step.eq(n + 1)
-
-            with m.Case(_State.PREDICT):
-                p, p_flag = _word(cur["p"] + cur["v"])
-                p00, p00_flag = _variance(cur["p00"] + 2 * cur["p01"] + cur["p11"]
-                                          + _round_shift(q, 2))
-                p01, p01_flag = _word(cur["p01"] + cur["p11"] + _round_shift(q, 1))
-                p11, p11_flag = _variance(cur["p11"] + q)
-                flag(p_flag | p00_flag | p01_flag | p11_flag)
-                for k, reg in enumerate(regs):
-                    with m.If(axis == k):
-                        m.d.sync += [reg["p"].eq(p), reg["p00"].eq(p00), reg["p01"].eq(p01),
-                                     reg["p11"].eq(p11)]
-                with m.If(axis == 2):
-                    m.d.sync += state.eq(_State.OUTPUT)
-                with m.Else():
-                    m.d.sync += axis.eq(axis + 1)
+                                    with m.Else():
+                                        m.d.sync += [step.eq(len(_UPDATE)), axis.eq(axis + 1)]
 
             with m.Case(_State.OUTPUT):
                 m.d.comb += self.pred.valid.eq(1)
