@@ -4,14 +4,17 @@ One measurement (or a miss) in per frame, one prediction for the next frame out.
 are processed one after the other by one datapath: a restoring divider for the reciprocal 1/S of
 each axis update (32 cycles), and one step unit, ``dest = clamp(base ± round(a·b / 2**shift))``,
 on a time-shared 33 × 33 signed multiplier (operands registered, product registered: three
-cycles per step). Both the update and the prediction are lists of such steps; the prediction's
-sums are products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is ``a·2**j``, or ``a``
-rounded by ``-j`` bits), so one adder and one clamp serve every state change. The arithmetic,
-rounding and saturation are exactly those of the golden model, step for step.
+cycles per step). A new track's state, the update and the prediction are lists of such steps;
+the prediction's sums are products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is
+``a·2**j``, or ``a`` rounded by ``-j`` bits), so one adder and one clamp make every state change
+and the state can live in a small LUT RAM with one write port (two copies: two read ports)
+rather than in flip-flops with a multiplexer per source. The arithmetic, rounding and
+saturation are exactly those of the golden model, step for step.
 """
 
 from amaranth.hdl import *
 from amaranth.lib import data, enum, stream, wiring
+from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..golden.kalman import F_COV, F_GAIN, P_MAX, WORD, Status
@@ -29,12 +32,21 @@ prediction_layout = data.StructLayout({
     "status": unsigned(2), "misses": unsigned(8), "saturated": unsigned(3),
 })
 
-# The steps of an axis, run in order: (destination, base, operand a, operand b, shift, subtract).
-# The destination is a state word (clamped as a word, or as a variance for P00 and P11), a gain,
-# or the unclamped accumulator ``acc`` of a longer sum; a base of None is 0. The state is updated
-# in place, so P11 goes before P01, whose old value it reads.
+# The steps, run in order for each axis: (destination, base, operand a, operand b, shift,
+# subtract). Destinations are words of the register file (clamped as a word, or as a variance
+# for P00 and P11) or the unclamped accumulator ``acc`` of a longer sum (partial sums of words and
+# variances: well within 35 bits). A base or operand of None is 0; an int operand is a constant.
+# The state is updated in place, so P11 goes before P01, whose old value it reads.
 _ONE = 1 << F_GAIN                      # a·_ONE, rounded by F_GAIN, is a
-_UPDATE = [
+_INIT = [                               # a new track: p = z, v = 0, P = [[r, 0], [0, v_var]]
+    ("p", "z", None, 0, F_GAIN, False),
+    ("v", None, None, 0, F_GAIN, False),
+    ("p00", None, "r", _ONE, F_GAIN, False),
+    ("p01", None, None, 0, F_GAIN, False),
+    ("p11", None, "v_var", _ONE, F_GAIN, False),
+]
+_UPDATE = [                             # after the divider's inv = 1/S
+    ("e", "z", "p", _ONE, F_GAIN, True),
     ("k0", None, "p00", "inv", F_COV, False),
     ("k1", None, "p01", "inv", F_COV, False),
     ("p", "p", "k0", "e", F_GAIN, False),
@@ -52,7 +64,22 @@ _PREDICT = [
     ("p01", "acc", "q", _ONE >> 1, F_GAIN, False),
     ("p11", "p11", "q", _ONE, F_GAIN, False),             # P11 + q
 ]
-_STEPS = _UPDATE + _PREDICT
+# The update runs into the prediction; a new track's steps jump to it.
+_STEPS = _UPDATE + _PREDICT + _INIT
+_PREDICT_START = len(_UPDATE)
+_PREDICT_END = len(_UPDATE) + len(_PREDICT) - 1
+_INIT_START = _PREDICT_END + 1
+
+# Register file addresses: an axis's state word at axis·8 + slot, the update's working words
+# (shared by the axes) at 3·8 + slot.
+_STATE = {"p": 0, "v": 1, "p00": 2, "p01": 3, "p11": 4}
+_WORK = {"e": 0, "k0": 1, "k1": 2}
+
+
+class _Mode(enum.Enum, shape=2):
+    PREDICT = 0     # coasting: predict only
+    UPDATE = 1
+    INIT = 2        # a new track
 
 
 class _State(enum.Enum, shape=2):
@@ -118,28 +145,34 @@ class KalmanFilter(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        names = ("p", "v", "p00", "p01", "p11")
-        regs = [{name: Signal(signed(WORD), name=f"{axis}_{name}") for name in names}
-                for axis in ("x", "y", "wing")]
-        z = Array(Signal(signed(WORD), name=f"z_{n}") for n in range(3))
         axis = Signal(range(3))
         state = Signal(_State)
+        mode = Signal(_Mode)
         tracking = Signal()
         misses = Signal(8)
         status = Signal(2)
         saturated = Signal(3)
+        z = Array(Signal(signed(WORD), name=f"z_{n}") for n in range(3))
+        acc = Signal(signed(WORD + 3))
+        # The prediction's words, kept beside the register file as they are written.
+        out_p = [Signal(signed(WORD), name=f"out_p_{n}") for n in range(3)]
+        out_var = [Signal(24, name=f"out_var_{n}") for n in range(3)]
 
-        # The current axis's registers, and its noise parameters (r of 0 counts as 1).
-        cur = {name: Array(r[name] for r in regs)[axis] for name in names}
+        # The current axis's noise parameters (r of 0 counts as 1).
         q = Mux(axis == 2, self.q_wing, self.q)
         r_raw = Mux(axis == 2, self.r_wing, self.r)
         r = Mux(r_raw == 0, 1, r_raw)
 
-        # Working values of an update, and the accumulator of the prediction's longer sums
-        # (partial sums of words and variances: well within 35 bits).
-        work = {name: Signal(signed(WORD), name=f"work_{name}") for name in ("k0", "k1", "e")}
-        acc = Signal(signed(WORD + 3))
-        update = Signal()                   # this step updates with a measurement
+        # --- register file: two copies written together, one read port each -------------------
+        files = [Memory(shape=signed(WORD), depth=32, init=[]) for _ in range(2)]
+        m.submodules.file_a, m.submodules.file_b = files
+        writes = [file.write_port() for file in files]
+        read_a, read_b = (file.read_port(domain="comb") for file in files)
+
+        def address(name):
+            if name in _WORK:
+                return C(3 << 3 | _WORK[name], 5)
+            return Cat(C(_STATE[name], 3), axis)
 
         # --- divider: inv = (2**32 - 1) // (P00 + r), one quotient bit per cycle ---------------
         divisor = Signal(26)
@@ -153,78 +186,104 @@ class KalmanFilter(wiring.Component):
         product = Signal(signed(2 * WORD + 2))
         step = Signal(range(len(_STEPS)))
         phase = Signal(2)       # 0 operands, 1 product, 2 use
-        source = {**cur, **work, "inv": quotient, "q": q, "acc": acc}
 
-        shift_cov = Signal()
-        base = Signal.like(acc)
-        subtract = Signal()
-        variance = Signal()
+        # Each step's decoded controls: addresses, which source each input takes, the constant.
+        a_addr, b_addr, base_addr, dest_addr = (Signal(5, name=n) for n in
+                                                ("a_addr", "b_addr", "base_addr", "dest_addr"))
+        a_sources = {None: 0, "q": q, "r": r, "v_var": self.v_var}
+        b_sources = {"inv": quotient, "const": 0}
+        base_sources = {None: 0, "z": z[axis], "acc": acc}
+        a_from = Signal(range(len(a_sources) + 1))
+        b_from = Signal(range(3))
+        base_from = Signal(range(len(base_sources) + 1))
+        b_const = Signal(signed(WORD + 1))
+        shift_cov, subtract, variance, to_acc, to_p, to_p00 = (Signal(name=n) for n in (
+            "shift_cov", "subtract", "variance", "to_acc", "to_p", "to_p00"))
         with m.Switch(step):
-            for n, (dest, base_name, a, b, shift, minus) in enumerate(_STEPS):
+            for n, (dest, base, a, b, shift, minus) in enumerate(_STEPS):
                 with m.Case(n):
-                    m.d.comb += [base.eq(0 if base_name is None else source[base_name]),
-                                 shift_cov.eq(shift == F_COV), subtract.eq(minus),
-                                 variance.eq(dest in ("p00", "p11"))]
+                    if a in a_sources:
+                        m.d.comb += a_from.eq(list(a_sources).index(a))
+                    else:
+                        m.d.comb += [a_from.eq(len(a_sources)), a_addr.eq(address(a))]
+                    if isinstance(b, int):
+                        m.d.comb += [b_from.eq(1), b_const.eq(b)]
+                    elif b == "inv":
+                        m.d.comb += b_from.eq(0)
+                    else:
+                        m.d.comb += [b_from.eq(2), b_addr.eq(address(b))]
+                    if base in base_sources:
+                        m.d.comb += base_from.eq(list(base_sources).index(base))
+                    else:
+                        m.d.comb += [base_from.eq(len(base_sources)), base_addr.eq(address(base))]
+                    if dest != "acc":
+                        m.d.comb += dest_addr.eq(address(dest))
+                    m.d.comb += [shift_cov.eq(shift == F_COV), subtract.eq(minus),
+                                 variance.eq(dest in ("p00", "p11")), to_acc.eq(dest == "acc"),
+                                 to_p.eq(dest == "p"), to_p00.eq(dest == "p00")]
+        m.d.comb += [
+            read_a.addr.eq(Mux(state == _State.DIVIDE, address("p00"),
+                               Mux(phase == 2, base_addr, a_addr))),
+            read_b.addr.eq(b_addr),
+        ]
+        a_value = Array([*a_sources.values(), read_a.data])[a_from]
+        b_value = Array([quotient, b_const, read_b.data])[b_from]
+        base_value = Array([*base_sources.values(), read_a.data])[base_from]
+
         # The rounded term, plus or minus, with one adder: (v + 2**(s-1)) >> s == ((v >> (s-1))
         # + 1) >> 1, and -((u + 1) >> 1) == (~u + 1) >> 1.
         halved = Mux(shift_cov, product >> (F_COV - 1), product >> (F_GAIN - 1))
-        total = base + ((Mux(subtract, ~halved, halved) + 1) >> 1)
+        total = base_value + ((Mux(subtract, ~halved, halved) + 1) >> 1)
         as_variance, variance_over = _variance(total)
         as_word, word_over = _word(total)
         result = Mux(variance, as_variance, as_word)
-        over = Mux(variance, variance_over, word_over)
-        m.d.comb += self.meas.ready.eq(state == _State.WAIT)
-        m.d.comb += [self.pred.p.x.eq(regs[0]["p"]), self.pred.p.y.eq(regs[1]["p"]),
-                     self.pred.p.wing.eq(regs[2]["p"]),
-                     self.pred.p.var_x.eq(regs[0]["p00"]), self.pred.p.var_y.eq(regs[1]["p00"]),
-                     self.pred.p.var_wing.eq(regs[2]["p00"]),
-                     self.pred.p.status.eq(status), self.pred.p.misses.eq(misses),
-                     self.pred.p.saturated.eq(saturated)]
+        use = (state == _State.STEPS) & (phase == 2)
+        for write in writes:
+            m.d.comb += [write.addr.eq(dest_addr), write.data.eq(result),
+                         write.en.eq(use & ~to_acc)]
 
-        def flag(condition):
-            with m.If(condition):
-                m.d.sync += saturated.bit_select(axis, 1).eq(1)
+        m.d.comb += [
+            self.meas.ready.eq(state == _State.WAIT),
+            self.pred.p.x.eq(out_p[0]), self.pred.p.y.eq(out_p[1]), self.pred.p.wing.eq(out_p[2]),
+            self.pred.p.var_x.eq(out_var[0]), self.pred.p.var_y.eq(out_var[1]),
+            self.pred.p.var_wing.eq(out_var[2]),
+            self.pred.p.status.eq(status), self.pred.p.misses.eq(misses),
+            self.pred.p.saturated.eq(saturated),
+        ]
 
         with m.Switch(state):
             with m.Case(_State.WAIT):
                 with m.If(self.meas.valid):
                     meas = self.meas.p
                     m.d.sync += [z[0].eq(meas.x), z[1].eq(meas.y), z[2].eq(meas.wing),
-                                 axis.eq(0), saturated.eq(0)]
+                                 axis.eq(0), saturated.eq(0), bit.eq(WORD), phase.eq(0)]
                     with m.If(meas.valid):
                         m.d.sync += [status.eq(Status.TRACKING), misses.eq(0), tracking.eq(1)]
-                        m.d.sync += update.eq(tracking)
                         with m.If(tracking):
-                            m.d.sync += state.eq(_State.DIVIDE)
+                            m.d.sync += [mode.eq(_Mode.UPDATE), state.eq(_State.DIVIDE)]
                         with m.Else():
-                            for n, (reg, value) in enumerate(zip(regs, (meas.x, meas.y, meas.wing))):
-                                r_n = self.r_wing if n == 2 else self.r
-                                m.d.sync += [reg["p"].eq(value), reg["v"].eq(0),
-                                             reg["p00"].eq(Mux(r_n == 0, 1, r_n)), reg["p01"].eq(0),
-                                             reg["p11"].eq(self.v_var)]
-                            m.d.sync += [state.eq(_State.STEPS), step.eq(len(_UPDATE))]
+                            m.d.sync += [mode.eq(_Mode.INIT), state.eq(_State.STEPS),
+                                         step.eq(_INIT_START)]
                     with m.Elif(tracking):
                         missed = Mux(misses == 255, 255, misses + 1)
                         with m.If(missed > self.miss_limit):
+                            # The track is dropped: the prediction reads 0 (the register file
+                            # is written anew before it is read again).
                             m.d.sync += [status.eq(Status.LOST), tracking.eq(0), misses.eq(0),
                                          state.eq(_State.OUTPUT)]
-                            for reg in regs:
-                                m.d.sync += [reg[name].eq(0) for name in names]
+                            m.d.sync += [word.eq(0) for word in out_p + out_var]
                         with m.Else():
                             m.d.sync += [status.eq(Status.COASTING), misses.eq(missed),
-                                         update.eq(0), state.eq(_State.STEPS),
-                                         step.eq(len(_UPDATE))]
+                                         mode.eq(_Mode.PREDICT), state.eq(_State.STEPS),
+                                         step.eq(_PREDICT_START)]
                     with m.Else():
                         m.d.sync += [status.eq(Status.IDLE), state.eq(_State.OUTPUT)]
-                    m.d.sync += [divisor.eq(0), bit.eq(WORD), phase.eq(0)]
 
             with m.Case(_State.DIVIDE):
                 with m.If(bit == WORD):
-                    # Start: S = P00 + r, and the innovation e = z - p.
-                    e, e_flag = _word(z[axis] - cur["p"])
-                    flag(e_flag)
-                    m.d.sync += [divisor.eq(cur["p00"] + r), remainder.eq(0), quotient.eq(0),
-                                 bit.eq(WORD - 1), work["e"].eq(e)]
+                    # Start: S = P00 + r.
+                    m.d.sync += [divisor.eq(read_a.data + r), remainder.eq(0), quotient.eq(0),
+                                 bit.eq(WORD - 1)]
                 with m.Else():
                     trial = Cat(C(1, 1), remainder)   # the dividend's bits are all ones
                     fits = trial >= divisor
@@ -236,39 +295,39 @@ class KalmanFilter(wiring.Component):
                         m.d.sync += bit.eq(bit - 1)
 
             with m.Case(_State.STEPS):
-                with m.Switch(step):
-                    for n, (dest, _, a, b, _, _) in enumerate(_STEPS):
-                        with m.Case(n):
-                            with m.If(phase == 0):
-                                m.d.sync += [mul_a.eq(source[a]),
-                                             mul_b.eq(b if isinstance(b, int) else source[b]),
-                                             phase.eq(1)]
-                            with m.Elif(phase == 1):
-                                # Only here: a simulator need not multiply every cycle.
-                                m.d.sync += [product.eq(mul_a * mul_b), phase.eq(2)]
-                            with m.Else():
-                                m.d.sync += phase.eq(0)
-                                if dest == "acc":
-                                    m.d.sync += acc.eq(total)
-                                else:
-                                    flag(over)
-                                    if dest in work:
-                                        m.d.sync += work[dest].eq(result)
-                                    else:
-                                        for k, reg in enumerate(regs):
-                                            with m.If(axis == k):
-                                                m.d.sync += reg[dest].eq(result)
-                                if n != len(_STEPS) - 1:
-                                    m.d.sync += step.eq(n + 1)
-                                else:
-                                    # This axis is done: the next one, or the prediction is out.
-                                    with m.If(axis == 2):
-                                        m.d.sync += [state.eq(_State.OUTPUT), axis.eq(0)]
-                                    with m.Elif(update):
-                                        m.d.sync += [state.eq(_State.DIVIDE), bit.eq(WORD),
-                                                     axis.eq(axis + 1)]
-                                    with m.Else():
-                                        m.d.sync += [step.eq(len(_UPDATE)), axis.eq(axis + 1)]
+                with m.If(phase == 0):
+                    m.d.sync += [mul_a.eq(a_value), mul_b.eq(b_value), phase.eq(1)]
+                with m.Elif(phase == 1):
+                    # Only here: a simulator need not multiply every cycle.
+                    m.d.sync += [product.eq(mul_a * mul_b), phase.eq(2)]
+                with m.Else():
+                    m.d.sync += phase.eq(0)
+                    with m.If(to_acc):
+                        m.d.sync += acc.eq(total)
+                    with m.Else():
+                        with m.If(Mux(variance, variance_over, word_over)):
+                            m.d.sync += saturated.bit_select(axis, 1).eq(1)
+                    for n in range(3):
+                        with m.If(axis == n):
+                            with m.If(to_p):
+                                m.d.sync += out_p[n].eq(result)
+                            with m.If(to_p00):
+                                m.d.sync += out_var[n].eq(result)
+                    with m.If(step == _PREDICT_END):
+                        # This axis is done: the next one, or the prediction is out.
+                        m.d.sync += [axis.eq(axis + 1), bit.eq(WORD)]
+                        with m.If(axis == 2):
+                            m.d.sync += [state.eq(_State.OUTPUT), axis.eq(0)]
+                        with m.Elif(mode == _Mode.UPDATE):
+                            m.d.sync += state.eq(_State.DIVIDE)
+                        with m.Elif(mode == _Mode.INIT):
+                            m.d.sync += step.eq(_INIT_START)
+                        with m.Else():
+                            m.d.sync += step.eq(_PREDICT_START)
+                    with m.Elif(step == len(_STEPS) - 1):
+                        m.d.sync += step.eq(_PREDICT_START)
+                    with m.Else():
+                        m.d.sync += step.eq(step + 1)
 
             with m.Case(_State.OUTPUT):
                 m.d.comb += self.pred.valid.eq(1)
