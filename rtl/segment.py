@@ -2,7 +2,9 @@
 
 The twin of :mod:`lanner.golden.segment`: the gray ROI runs through the adaptive threshold (both
 polarities) and the closing into the recall's mask; the binary ROI is its marker; the silhouette
-goes out and, through a centroid accumulator, its moments.
+goes out and, through a centroid accumulator, its moments. Built without its own threshold, it
+takes the thresholded ROI from outside: the top runs the ROI through its global threshold, which
+is idle by then (:class:`~lanner.rtl.threshold.SharedThreshold`).
 """
 
 from amaranth.hdl import *
@@ -30,17 +32,22 @@ class RoiSegment(wiring.Component):
         Largest window of the ROI thresholds (build parameter).
     max_roi : int
         Largest ROI side.
+    own_threshold : bool
+        Whether it thresholds the gray ROI itself (``gray``, ``c``, ``window``) or takes the
+        result of both polarities, window ``k_r`` and offset ``c_r``, as ``mask``.
 
     Members
     -------
     gray : ``In(stream.Signature(pixel_layout(8)))``
-        The gray ROI, as a frame.
+        The gray ROI, as a frame (with ``own_threshold``).
+    mask : ``In(stream.Signature(pixel_layout(1)))``
+        The thresholded gray ROI (without ``own_threshold``).
     marker : ``In(stream.Signature(pixel_layout(1)))``
         The binary ROI of the global threshold, same size.
     c : ``In(signed(9))``
-        Offset of the ROI thresholds.
+        Offset of the ROI thresholds (with ``own_threshold``).
     window : ``In(range(k + 1), init=k)``
-        Window of the ROI thresholds, odd, 3 to ``k``.
+        Window of the ROI thresholds, odd, 3 to ``k`` (with ``own_threshold``).
     max_passes : ``In(8)``
         Recall pass cap.
     silhouette : ``Out(stream.Signature(pixel_layout(1)))``
@@ -53,14 +60,18 @@ class RoiSegment(wiring.Component):
         Pulse on malformed input in any stage.
     """
 
-    def __init__(self, *, k, max_roi=MAX_ROI):
+    def __init__(self, *, k, max_roi=MAX_ROI, own_threshold=True):
         self._k = check_window_size(k)
         self._max_roi = check_positive(max_roi, "Maximum ROI")
+        self._own_threshold = bool(own_threshold)
+        if own_threshold:
+            front = {"gray": In(stream.Signature(pixel_layout(8))), "c": In(signed(9)),
+                     "window": In(range(self._k + 1), init=self._k)}
+        else:
+            front = {"mask": In(stream.Signature(pixel_layout(1)))}
         super().__init__({
-            "gray": In(stream.Signature(pixel_layout(8))),
+            **front,
             "marker": In(stream.Signature(pixel_layout(1))),
-            "c": In(signed(9)),
-            "window": In(range(self._k + 1), init=self._k),
             "max_passes": In(8, init=MAX_PASSES),
             "silhouette": Out(stream.Signature(pixel_layout(1))),
             "status": Out(stream.Signature(status_layout)),
@@ -71,21 +82,22 @@ class RoiSegment(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         roi = self._max_roi
-        m.submodules.threshold = threshold = AdaptiveThreshold(max_width=roi, k=self._k)
         m.submodules.close = closing = Morph(operation="close", max_width=roi)
         m.submodules.recall = recall = Recall(max_width=roi, max_height=roi)
         m.submodules.split = split = Broadcast(pixel_layout(1))
         m.submodules.centroid = centroid = Centroid(max_width=roi, max_height=roi)
 
-        m.d.comb += [
-            threshold.c.eq(self.c),
-            threshold.window.eq(self.window),
-            threshold.polarity.eq(Polarity.BOTH),
-            recall.max_passes.eq(self.max_passes),
-            self.error.eq(threshold.error | closing.error | recall.error | centroid.error),
-        ]
-        wiring.connect(m, wiring.flipped(self.gray), threshold.i)
-        wiring.connect(m, threshold.o, closing.i)
+        errors = closing.error | recall.error | centroid.error
+        if self._own_threshold:
+            m.submodules.threshold = threshold = AdaptiveThreshold(max_width=roi, k=self._k)
+            m.d.comb += [threshold.c.eq(self.c), threshold.window.eq(self.window),
+                         threshold.polarity.eq(Polarity.BOTH)]
+            wiring.connect(m, wiring.flipped(self.gray), threshold.i)
+            wiring.connect(m, threshold.o, closing.i)
+            errors |= threshold.error
+        else:
+            wiring.connect(m, wiring.flipped(self.mask), closing.i)
+        m.d.comb += [recall.max_passes.eq(self.max_passes), self.error.eq(errors)]
         wiring.connect(m, closing.o, recall.mask)
         wiring.connect(m, wiring.flipped(self.marker), recall.marker)
         wiring.connect(m, recall.o, split.i)

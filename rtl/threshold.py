@@ -9,7 +9,7 @@ from ..golden.threshold import Polarity
 from .stream import Register, check_lanes, frame_layout, map_beats, pixel_layout
 from .window import WindowGenerator, check_max_width, check_window_size
 
-__all__ = ["AdaptiveThreshold", "Polarity", "C_MIN", "C_MAX"]
+__all__ = ["AdaptiveThreshold", "SharedThreshold", "Polarity", "C_MIN", "C_MAX"]
 
 #: Range of the runtime offset ``c``.
 C_MIN, C_MAX = -255, 255
@@ -33,13 +33,17 @@ class AdaptiveThreshold(wiring.Component):
         Largest window, odd, at least 3 (sets the line buffers).
     lanes : int
         Pixels per beat: 1, 2 or 4.
+    keep_pixel : bool
+        Whether each output pixel also carries its gray input pixel (bits 1 to 8, the mark in
+        bit 0): a consumer that needs both gets them aligned.
 
     Members
     -------
     i : ``In(stream.Signature(pixel_layout(8, lanes)))``
         Gray pixels.
     o : ``Out(stream.Signature(pixel_layout(1, lanes)))``
-        The binary image, same geometry and markers.
+        The binary image, same geometry and markers (``pixel_layout(9, lanes)`` with
+        ``keep_pixel``).
     c : ``In(signed(9))``
         Offset, from -255 to 255. Hold it (and ``polarity``) while a frame is in flight.
     polarity : ``In(2)``
@@ -51,13 +55,14 @@ class AdaptiveThreshold(wiring.Component):
         Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
     """
 
-    def __init__(self, *, max_width, k, lanes=1):
+    def __init__(self, *, max_width, k, lanes=1, keep_pixel=False):
         self._k = check_window_size(k)
         self._lanes = check_lanes(lanes)
         self._max_width = check_max_width(max_width, lanes)
+        self._keep_pixel = bool(keep_pixel)
         super().__init__({
             "i": In(stream.Signature(pixel_layout(8, lanes))),
-            "o": Out(stream.Signature(pixel_layout(1, lanes))),
+            "o": Out(stream.Signature(pixel_layout(9 if keep_pixel else 1, lanes))),
             "c": In(signed(9)),
             "polarity": In(2),
             "window": In(range(self._k + 1), init=self._k),
@@ -106,8 +111,8 @@ class AdaptiveThreshold(wiring.Component):
         lanes = range(self._lanes)
         rhs = signed(bits_for(511 * k * k) + 1)
         terms_layout = frame_layout(data.ArrayLayout(data.StructLayout({
-            "dark": signed(11), "dark_rhs": rhs, "bright": signed(11), "bright_rhs": rhs}),
-            self._lanes))
+            "dark": signed(11), "dark_rhs": rhs, "bright": signed(11), "bright_rhs": rhs,
+            "pixel": unsigned(8 if self._keep_pixel else 0)}), self._lanes))
         terms = stream.Signature(terms_layout).create()
         map_beats(m, window.o, terms)
         for lane in lanes:
@@ -119,6 +124,7 @@ class AdaptiveThreshold(wiring.Component):
                 terms.p.data[lane].dark_rhs.eq(2 * box + k2),
                 terms.p.data[lane].bright.eq(255 - p + self.c),
                 terms.p.data[lane].bright_rhs.eq(k2_511 - 2 * box),
+                terms.p.data[lane].pixel.eq(p),
             ]
         m.submodules.terms = terms_reg = Register(terms_layout)
         wiring.connect(m, terms, terms_reg.i)
@@ -129,9 +135,86 @@ class AdaptiveThreshold(wiring.Component):
             dark = (2 * k2) * t.dark <= t.dark_rhs
             bright = (2 * k2) * t.bright <= t.bright_rhs
             m.d.comb += marked.p.data[lane].eq(
-                (self.polarity[0] & dark) | (self.polarity[1] & bright))
+                Cat((self.polarity[0] & dark) | (self.polarity[1] & bright), t.pixel))
         m.submodules.out = out = Register(self.o.p.shape())
         wiring.connect(m, marked, out.i)
         wiring.connect(m, out.o, wiring.flipped(self.o))
         m.d.comb += self.error.eq(window.error)
+        return m
+
+
+class SharedThreshold(wiring.Component):
+    """One :class:`AdaptiveThreshold` serving two frame streams, each with its own parameters.
+
+    Frames take turns whole: a frame enters only when the previous one has left the kernel (its
+    last binary beat is out), so the parameters change between frames only. Stream 0 goes
+    first when both wait, and its output also carries the gray pixels (``keep_pixel``). The inputs must be well-formed frames: a frame the kernel drops as
+    malformed never leaves it, and the other stream would wait for ever.
+
+    Parameters
+    ----------
+    max_width, k : int
+        As :class:`AdaptiveThreshold`.
+
+    Members
+    -------
+    i : ``In(stream.Signature(pixel_layout(8))).array(2)``
+        Gray pixels of each stream.
+    o0 : ``Out(stream.Signature(pixel_layout(9)))``
+        Stream 0's binary image, each mark (bit 0) with its gray pixel (bits 1 to 8).
+    o1 : ``Out(stream.Signature(pixel_layout(1)))``
+        Stream 1's binary image.
+    c, polarity, window : ``In(...).array(2)``
+        Each stream's parameters, as :class:`AdaptiveThreshold`'s.
+    error : ``Out(1)``
+        The kernel's malformed-frame strobe.
+    """
+
+    def __init__(self, *, max_width, k):
+        self._max_width = max_width
+        self._k = check_window_size(k)
+        super().__init__({
+            "i": In(stream.Signature(pixel_layout(8))).array(2),
+            "o0": Out(stream.Signature(pixel_layout(9))),
+            "o1": Out(stream.Signature(pixel_layout(1))),
+            "c": In(signed(9)).array(2),
+            "polarity": In(2).array(2),
+            "window": In(range(self._k + 1), init=self._k).array(2),
+            "error": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.kernel = kernel = AdaptiveThreshold(max_width=self._max_width, k=self._k,
+                                                         keep_pixel=True)
+        owner = Signal()
+        busy = Signal()         # the owner's frame is in the kernel, until its last output beat
+        entering = Signal()     # its beats may enter: from the cycle after the grant to its eof
+        source = Array(self.i)[owner]
+        outputs = [self.o0, self.o1]
+        m.d.comb += [
+            kernel.c.eq(Array(self.c)[owner]),
+            kernel.polarity.eq(Array(self.polarity)[owner]),
+            kernel.window.eq(Array(self.window)[owner]),
+            kernel.i.payload.eq(source.payload),
+            kernel.i.valid.eq(entering & source.valid),
+            kernel.o.ready.eq(busy & Mux(owner, self.o1.ready, self.o0.ready)),
+            self.error.eq(kernel.error),
+        ]
+        for n, port in enumerate(outputs):
+            m.d.comb += [
+                self.i[n].ready.eq(entering & (owner == n) & kernel.i.ready),
+                port.valid.eq(busy & (owner == n) & kernel.o.valid),
+                port.p.sof.eq(kernel.o.p.sof), port.p.eol.eq(kernel.o.p.eol),
+                port.p.eof.eq(kernel.o.p.eof),
+                port.p.data[0].eq(kernel.o.p.data[0]),        # o1: the mark only
+            ]
+        with m.If(~busy):
+            # The grant: the parameters switch now, the first beat enters next cycle.
+            with m.If(self.i[0].valid | self.i[1].valid):
+                m.d.sync += [owner.eq(~self.i[0].valid), busy.eq(1), entering.eq(1)]
+        with m.If(kernel.i.valid & kernel.i.ready & kernel.i.p.eof):
+            m.d.sync += entering.eq(0)
+        with m.If(kernel.o.valid & kernel.o.ready & kernel.o.p.eof):
+            m.d.sync += busy.eq(0)
         return m

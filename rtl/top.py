@@ -2,7 +2,8 @@
 
 Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of DESIGN §5
 (global threshold; gated centroid, blob candidate and sky limit; gray and binary ROI capture; ROI
-segmentation with recall; Kalman filter) → :class:`~lanner.rtl.protocol.RecordEncoder` → record
+segmentation with recall, its threshold the global one, free once the frame is through; Kalman
+filter) → :class:`~lanner.rtl.protocol.RecordEncoder` → record
 bytes, equal byte for byte to :class:`lanner.golden.top.Device`'s.
 
 A controller runs each frame's scalar work (``golden.system.System.step``): before the frame it
@@ -28,8 +29,8 @@ from .kalman import KalmanFilter
 from .protocol import EventKind, PacketDecoder, RecordEncoder, RecordKind, config_layout
 from .roi import RoiCapture, window_layout
 from .segment import RoiSegment
-from .stream import Broadcast, Register, pixel_layout
-from .threshold import AdaptiveThreshold
+from .stream import Broadcast, Register, map_beats, pixel_layout
+from .threshold import Polarity, SharedThreshold
 from .window import check_positive, check_window_size
 
 __all__ = ["Top", "Divider"]
@@ -146,33 +147,35 @@ class Top(wiring.Component):
         wiring.connect(m, encoder.o, wiring.flipped(self.o))
 
         # --- the per-frame pipeline --------------------------------------------------------------
-        m.submodules.pixels = pixels = Broadcast(pixel_layout(8))
-        m.submodules.threshold = threshold = AdaptiveThreshold(max_width=width_max,
-                                                               k=self._max_window)
-        m.submodules.binary = binary = Broadcast(pixel_layout(1), 4)
+        # One threshold for the frame and, once the frame is through, the gray ROI. The frame's
+        # marks come out with their gray pixels, so one capture holds the ROI of both.
+        m.submodules.threshold = threshold = SharedThreshold(max_width=width_max,
+                                                             k=self._max_window)
+        m.submodules.binary = binary = Broadcast(pixel_layout(9), 4)
         m.submodules.centroid = centroid = Centroid(max_width=width_max, max_height=height_max)
         m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max)
         m.submodules.sky = sky_limit = SkyLimit(max_width=width_max, max_height=height_max)
-        m.submodules.gray_roi = gray_roi = RoiCapture(bits=8, max_roi=roi, max_width=width_max,
-                                                      max_height=height_max)
-        m.submodules.marker_roi = marker_roi = RoiCapture(bits=1, max_roi=roi,
-                                                          max_width=width_max,
-                                                          max_height=height_max)
-        m.submodules.segment = segment = RoiSegment(k=self._max_window, max_roi=roi)
+        m.submodules.roi_capture = roi_capture = RoiCapture(bits=9, max_roi=roi,
+                                                            max_width=width_max,
+                                                            max_height=height_max)
+        m.submodules.roi_split = roi_split = Broadcast(pixel_layout(9))
+        m.submodules.segment = segment = RoiSegment(k=self._max_window, max_roi=roi,
+                                                    own_threshold=False)
         restart = Signal()
         m.submodules.kalman = kalman = ResetInserter(restart)(KalmanFilter())
         # The decoder's pixel (a gray conversion after its replay ring) is registered before
-        # it fans out to the threshold and the ROI capture (timing).
+        # the threshold (timing).
         m.submodules.pixels_reg = pixels_reg = Register(pixel_layout(8))
         wiring.connect(m, decoder.pixels, pixels_reg.i)
-        wiring.connect(m, pixels_reg.o, pixels.i)
-        wiring.connect(m, pixels.o[0], gray_roi.i)
-        wiring.connect(m, pixels.o[1], threshold.i)
-        wiring.connect(m, threshold.o, binary.i)
-        for n, kernel in enumerate((centroid, blobs, sky_limit, marker_roi)):
-            wiring.connect(m, binary.o[n], kernel.i)
-        wiring.connect(m, gray_roi.o, segment.gray)
-        wiring.connect(m, marker_roi.o, segment.marker)
+        wiring.connect(m, pixels_reg.o, threshold.i[0])
+        wiring.connect(m, threshold.o0, binary.i)
+        for n, kernel in enumerate((centroid, blobs, sky_limit)):
+            _bits(m, binary.o[n], kernel.i, 0, 1)
+        wiring.connect(m, binary.o[3], roi_capture.i)
+        wiring.connect(m, roi_capture.o, roi_split.i)
+        _bits(m, roi_split.o[0], threshold.i[1], 1, 9)     # the gray ROI
+        _bits(m, roi_split.o[1], segment.marker, 0, 1)     # the binary ROI, the recall's marker
+        wiring.connect(m, threshold.o1, segment.mask)
         m.d.comb += segment.silhouette.ready.eq(1)
 
         # --- configuration and the state a good frame commits ------------------------------------
@@ -185,9 +188,10 @@ class Top(wiring.Component):
         sky_known = Signal()
         sky_estimate = Signal(bits_for(height_max))
         m.d.comb += [
-            threshold.window.eq(cfg.k_g), threshold.c.eq(cfg.c_g),
-            threshold.polarity.eq(cfg.polarity),
-            segment.window.eq(cfg.k_r), segment.c.eq(cfg.c_r),
+            threshold.window[0].eq(cfg.k_g), threshold.c[0].eq(cfg.c_g),
+            threshold.polarity[0].eq(cfg.polarity),
+            threshold.window[1].eq(cfg.k_r), threshold.c[1].eq(cfg.c_r),
+            threshold.polarity[1].eq(Polarity.BOTH),
             segment.max_passes.eq(cfg.max_passes),
             blobs.max_side.eq(cfg.blob_max), blobs.min_count.eq(cfg.blob_min),
             sky_limit.density.eq(cfg.sky_density),
@@ -212,8 +216,7 @@ class Top(wiring.Component):
         sky = Signal(16)                        # this frame's
         roi_window = Signal(windows)
         gate = Signal(windows)
-        for kernel in (gray_roi, marker_roi):
-            m.d.comb += kernel.window.eq(roi_window)
+        m.d.comb += roi_capture.window.eq(roi_window)
         for kernel in (centroid, blobs):
             m.d.comb += [kernel.gate.eq(gate), kernel.gate_en.eq(1)]
 
@@ -225,25 +228,25 @@ class Top(wiring.Component):
         passes = Signal(8)
         not_converged = Signal()
         silhouette = Signal(roi_moments)
-        results = [(centroid.o, global_moments), (blobs.o, blob), (sky_limit.o, limit_seen),
-                   (gray_roi.captured, stored), (marker_roi.captured, None),
-                   (segment.moments, silhouette)]
+        results = {"global": (centroid.o, global_moments), "blob": (blobs.o, blob),
+                   "sky": (sky_limit.o, limit_seen), "captured": (roi_capture.captured, stored),
+                   "silhouette": (segment.moments, silhouette)}
         got = Signal(len(results) + 1)          # the last bit: the recall status
-        for n, (port, target) in enumerate(results):
+        index = {name: n for n, name in enumerate(results)}
+        for n, (port, target) in enumerate(results.values()):
             m.d.comb += port.ready.eq(~got[n])
             with m.If(port.valid & ~got[n]):
-                m.d.sync += got[n].eq(1)
-                if target is not None:
-                    m.d.sync += target.eq(port.p)
+                m.d.sync += [got[n].eq(1), target.eq(port.p)]
         m.d.comb += segment.status.ready.eq(~got[-1])
         with m.If(segment.status.valid & ~got[-1]):
             m.d.sync += [got[-1].eq(1), passes.eq(segment.status.p.passes),
                          not_converged.eq(segment.status.p.not_converged)]
-        with m.If(gray_roi.captured.valid & ~got[3] & ((gray_roi.captured.p.w == 0)
-                                                      | (gray_roi.captured.p.h == 0))):
+        captured = roi_capture.captured
+        with m.If(captured.valid & ~got[index["captured"]]
+                  & ((captured.p.w == 0) | (captured.p.h == 0))):
             # An empty ROI is not segmented.
-            m.d.sync += [got[5].eq(1), got[-1].eq(1), silhouette.eq(0), passes.eq(0),
-                         not_converged.eq(0)]
+            m.d.sync += [got[index["silhouette"]].eq(1), got[-1].eq(1), silhouette.eq(0),
+                         passes.eq(0), not_converged.eq(0)]
 
         # --- after a good frame: measurement, filter, confirmation, next ROI ----------------------
         numerator_bits = max(len(silhouette.sum_x) + F_POS + 2, len(blob.sum_x) + 2)
@@ -424,6 +427,13 @@ class Top(wiring.Component):
                         m.d.sync += [sky_known.eq(1), sky_estimate.eq(limit_seen)]
                     m.next = _State.IDLE
         return m
+
+
+def _bits(m, source, sink, start, stop):
+    """Connect ``source`` to ``sink`` beat for beat, the sink's pixel being bits
+    ``start:stop`` of the source's."""
+    map_beats(m, source, sink)
+    m.d.comb += sink.p.data[0].eq(source.p.data[0][start:stop])
 
 
 def _moments(moments):

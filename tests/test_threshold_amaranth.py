@@ -1,14 +1,18 @@
 # amaranth: UnusedElaboratable=no
-"""The adaptive-threshold kernel in Amaranth's simulator: the fast path, lanes 1, 2 and 4."""
+"""The adaptive-threshold kernel in Amaranth's simulator: the fast path, lanes 1, 2 and 4; and
+the threshold shared by two streams."""
+
+import random
 
 import numpy as np
 import pytest
+from amaranth.sim import Simulator
 
 from lanner.golden import Polarity, adaptive_threshold
 from lanner.rtl.stream import pixel_layout
-from lanner.rtl.threshold import AdaptiveThreshold
-from lanner.sim.amaranth_stream import check_stream_kernel
-from lanner.sim.frames import FrameMismatch
+from lanner.rtl.threshold import AdaptiveThreshold, SharedThreshold
+from lanner.sim.amaranth_stream import check_stream_kernel, receive, send
+from lanner.sim.frames import FrameMismatch, check_beats, frame_beats
 
 SEEDS = [1, 2, 3]
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
@@ -92,3 +96,50 @@ def test_threshold_amaranth_wrong_expectation_fails(tmp_path):
 def test_threshold_rejects_bad_build_parameters(kwargs, message):
     with pytest.raises(ValueError, match=message):
         AdaptiveThreshold(**kwargs)
+
+
+def run_shared(streams, seed, vcd):
+    """Both streams of ``streams`` ((frames, window, c, polarity) each) through one
+    SharedThreshold at once, under random gaps on all four ports; the output beats of each."""
+    dut = SharedThreshold(max_width=64, k=7)
+    got = [[], []]
+
+    def source(n, frames, window, c, polarity):
+        async def run(ctx):
+            ctx.set(dut.window[n], window)
+            ctx.set(dut.c[n], c)
+            ctx.set(dut.polarity[n], int(polarity))
+            beats = [b for f in frames for b in frame_beats(f)]
+            await send(ctx, dut.i[n], pixel_layout(8), beats, random.Random(seed + n), 0.3)
+        return run
+
+    def sink(n, frames):
+        async def run(ctx):
+            port, bits = (dut.o0, 9) if n == 0 else (dut.o1, 1)
+            got[n].extend(await receive(ctx, port, pixel_layout(bits), sum(f.size for f in frames),
+                                        random.Random(seed + 10 + n), 0.3, idle_limit=4000))
+        return run
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    for n, stream in enumerate(streams):
+        sim.add_testbench(source(n, *stream), background=True)
+        sim.add_testbench(sink(n, stream[0]))
+    with sim.write_vcd(str(vcd)):
+        sim.run()
+    return got
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_shared_threshold_serves_two_streams_with_their_parameters(seed, tmp_path):
+    """Frames of both streams arrive at once and take turns; each is thresholded exactly with its
+    own stream's window, offset and polarity; stream 0's marks come with their gray pixels."""
+    rng = np.random.default_rng(seed)
+    frames = [[rng.integers(0, 256, shape, dtype=np.uint8) for shape in shapes]
+              for shapes in ([(9, 40), (5, 64), (1, 1)], [(7, 7), (3, 12), (13, 5), (1, 9)])]
+    streams = [(frames[0], 5, 4, Polarity.DARK), (frames[1], 7, -3, Polarity.BOTH)]
+    got = run_shared(streams, seed, tmp_path / "shared.vcd")
+    for n, (stream_frames, window, c, polarity) in enumerate(streams):
+        pixels = 2 if n == 0 else 0         # bits 1 to 8 of stream 0: the gray pixel
+        check_beats([adaptive_threshold(f, window, c, polarity).astype(int) + pixels * f.astype(int)
+                     for f in stream_frames], got[n])
