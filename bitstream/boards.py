@@ -44,6 +44,9 @@ class Target:
         Returns a fresh instance of the board's Amaranth platform.
     make_design : callable
         Returns the board's top-level elaboratable for the top's build parameters.
+    overrides : dict
+        Amaranth build overrides of the board's toolchain (``synth_opts``,
+        ``script_after_read``, ...), on top of those the flow sets itself.
     """
     name: str
     board: str
@@ -51,6 +54,7 @@ class Target:
     budget: dict | None
     make_platform: Callable = field(repr=False)
     make_design: Callable = field(repr=False)
+    overrides: dict = field(default_factory=dict)
 
     def platform(self):
         """A fresh instance of the board's Amaranth platform."""
@@ -120,7 +124,14 @@ TARGETS = {
     "cynthion": Target(
         name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_UsbBoard,
         build=dict(max_width=640, max_height=512, max_roi=64, max_window=7),
-        budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28}),
+        budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28},
+        overrides={
+            # LUNA's descriptor ROM (55 words) in block RAM, not logic: one EBR for ~270 LUT4.
+            "script_after_read": 'setattr -set ram_style "block" *.get_descriptor/m:rom',
+            # Wide multiplexers from LUT4s alone, not LUT4 pairs joined by PFUMX/L6MUX: about
+            # 400 LUT4 fewer in all, the record encoder's byte multiplexer most (docs/hardware.md).
+            "synth_opts": "-nowidelut",
+        }),
     "ulx3s-85f": Target(
         name="ulx3s-85f", board="ULX3S (LFE5U-85F)", make_platform=_ulx3s_85f,
         make_design=_SerialBoard,

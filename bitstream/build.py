@@ -89,6 +89,7 @@ def build(board, out_dir, *, seed=1):
         # LUNA builds on Amaranth's deprecated Record; that is its business, not the user's.
         warnings.simplefilter("ignore", DeprecationWarning)
         plan = platform.prepare(target.design(), NAME,
+                                **target.overrides,
                                 # A missed target is reported, not fatal: report.json says by how much.
                                 nextpnr_opts=f"--report {NEXTPNR_REPORT} --seed {seed} "
                                              "--timing-allow-fail")

@@ -2,9 +2,10 @@
 
 The twin of :mod:`lanner.golden.segment`: the gray ROI runs through the adaptive threshold (both
 polarities) and the closing into the recall's mask; the binary ROI is its marker; the silhouette
-goes out and, through a centroid accumulator, its moments. Built without its own threshold, it
-takes the thresholded ROI from outside: the top runs the ROI through its global threshold, which
-is idle by then (:class:`~lanner.rtl.threshold.SharedThreshold`).
+goes out and, through a centroid accumulator, its moments. Inside the top the segmentation is not
+standalone: it runs after the frame, when the global threshold and centroid are idle, so it
+borrows them (:class:`~lanner.rtl.threshold.SharedThreshold`, :class:`~lanner.rtl.stream.FrameMerge`)
+and keeps only the closing and the recall.
 """
 
 from amaranth.hdl import *
@@ -32,22 +33,24 @@ class RoiSegment(wiring.Component):
         Largest window of the ROI thresholds (build parameter).
     max_roi : int
         Largest ROI side.
-    own_threshold : bool
-        Whether it thresholds the gray ROI itself (``gray``, ``c``, ``window``) or takes the
-        result of both polarities, window ``k_r`` and offset ``c_r``, as ``mask``.
+    standalone : bool
+        With its own threshold and centroid (``gray``, ``c``, ``window``, ``moments``), or
+        without (the top's): then it takes the thresholded ROI, both polarities with the ROI's
+        window and offset, as ``mask``, and its moments are the caller's to take from
+        ``silhouette``.
 
     Members
     -------
     gray : ``In(stream.Signature(pixel_layout(8)))``
-        The gray ROI, as a frame (with ``own_threshold``).
+        The gray ROI, as a frame (standalone).
     mask : ``In(stream.Signature(pixel_layout(1)))``
-        The thresholded gray ROI (without ``own_threshold``).
+        The thresholded gray ROI (not standalone).
     marker : ``In(stream.Signature(pixel_layout(1)))``
         The binary ROI of the global threshold, same size.
     c : ``In(signed(9))``
-        Offset of the ROI thresholds (with ``own_threshold``).
+        Offset of the ROI thresholds (standalone).
     window : ``In(range(k + 1), init=k)``
-        Window of the ROI thresholds, odd, 3 to ``k`` (with ``own_threshold``).
+        Window of the ROI thresholds, odd, 3 to ``k`` (standalone).
     max_passes : ``In(8)``
         Recall pass cap.
     silhouette : ``Out(stream.Signature(pixel_layout(1)))``
@@ -55,54 +58,57 @@ class RoiSegment(wiring.Component):
     status : ``Out(stream.Signature(status_layout))``
         Recall passes and convergence, one per ROI.
     moments : ``Out(stream.Signature(moments_layout(max_roi, max_roi)))``
-        The silhouette's moments in ROI coordinates, one per ROI.
+        The silhouette's moments in ROI coordinates, one per ROI (standalone).
     error : ``Out(1)``
         Pulse on malformed input in any stage.
     """
 
-    def __init__(self, *, k, max_roi=MAX_ROI, own_threshold=True):
+    def __init__(self, *, k, max_roi=MAX_ROI, standalone=True):
         self._k = check_window_size(k)
         self._max_roi = check_positive(max_roi, "Maximum ROI")
-        self._own_threshold = bool(own_threshold)
-        if own_threshold:
-            front = {"gray": In(stream.Signature(pixel_layout(8))), "c": In(signed(9)),
-                     "window": In(range(self._k + 1), init=self._k)}
-        else:
-            front = {"mask": In(stream.Signature(pixel_layout(1)))}
-        super().__init__({
-            **front,
+        self._standalone = bool(standalone)
+        members = {
             "marker": In(stream.Signature(pixel_layout(1))),
             "max_passes": In(8, init=MAX_PASSES),
             "silhouette": Out(stream.Signature(pixel_layout(1))),
             "status": Out(stream.Signature(status_layout)),
-            "moments": Out(stream.Signature(moments_layout(max_roi, max_roi))),
             "error": Out(1),
-        })
+        }
+        if standalone:
+            members.update({
+                "gray": In(stream.Signature(pixel_layout(8))), "c": In(signed(9)),
+                "window": In(range(self._k + 1), init=self._k),
+                "moments": Out(stream.Signature(moments_layout(max_roi, max_roi))),
+            })
+        else:
+            members["mask"] = In(stream.Signature(pixel_layout(1)))
+        super().__init__(members)
 
     def elaborate(self, platform):
         m = Module()
         roi = self._max_roi
         m.submodules.close = closing = Morph(operation="close", max_width=roi)
         m.submodules.recall = recall = Recall(max_width=roi, max_height=roi)
-        m.submodules.split = split = Broadcast(pixel_layout(1))
-        m.submodules.centroid = centroid = Centroid(max_width=roi, max_height=roi)
-
-        errors = closing.error | recall.error | centroid.error
-        if self._own_threshold:
+        wiring.connect(m, closing.o, recall.mask)
+        wiring.connect(m, wiring.flipped(self.marker), recall.marker)
+        wiring.connect(m, recall.status, wiring.flipped(self.status))
+        m.d.comb += recall.max_passes.eq(self.max_passes)
+        errors = closing.error | recall.error
+        if self._standalone:
             m.submodules.threshold = threshold = AdaptiveThreshold(max_width=roi, k=self._k)
+            m.submodules.split = split = Broadcast(pixel_layout(1))
+            m.submodules.centroid = centroid = Centroid(max_width=roi, max_height=roi)
             m.d.comb += [threshold.c.eq(self.c), threshold.window.eq(self.window),
                          threshold.polarity.eq(Polarity.BOTH)]
             wiring.connect(m, wiring.flipped(self.gray), threshold.i)
             wiring.connect(m, threshold.o, closing.i)
-            errors |= threshold.error
+            wiring.connect(m, recall.o, split.i)
+            wiring.connect(m, split.o[0], wiring.flipped(self.silhouette))
+            wiring.connect(m, split.o[1], centroid.i)
+            wiring.connect(m, centroid.o, wiring.flipped(self.moments))
+            errors |= threshold.error | centroid.error
         else:
             wiring.connect(m, wiring.flipped(self.mask), closing.i)
-        m.d.comb += [recall.max_passes.eq(self.max_passes), self.error.eq(errors)]
-        wiring.connect(m, closing.o, recall.mask)
-        wiring.connect(m, wiring.flipped(self.marker), recall.marker)
-        wiring.connect(m, recall.o, split.i)
-        wiring.connect(m, split.o[0], wiring.flipped(self.silhouette))
-        wiring.connect(m, split.o[1], centroid.i)
-        wiring.connect(m, recall.status, wiring.flipped(self.status))
-        wiring.connect(m, centroid.o, wiring.flipped(self.moments))
+            wiring.connect(m, recall.o, wiring.flipped(self.silhouette))
+        m.d.comb += self.error.eq(errors)
         return m

@@ -16,7 +16,8 @@ from amaranth.hdl import *
 from amaranth.lib import data, fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats", "Broadcast", "Register"]
+__all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats", "Broadcast", "Register",
+           "FrameMerge"]
 
 LANES = (1, 2, 4)
 
@@ -130,4 +131,51 @@ class Register(wiring.Component):
             Value.cast(self.o.payload).eq(queue.r_data), self.o.valid.eq(queue.r_rdy),
             queue.r_en.eq(self.o.ready),
         ]
+        return m
+
+
+class FrameMerge(wiring.Component):
+    """Frames of several streams into one, each frame whole: once a frame's first beat has
+    gone, the other streams wait for its last (``eof``). The lowest-numbered waiting stream goes
+    first.
+
+    Parameters
+    ----------
+    shape : ShapeLike
+        Payload, with frame markers (:func:`frame_layout`).
+    count : int
+        Number of inputs, at least 2.
+
+    Members
+    -------
+    i : ``In(stream.Signature(shape)).array(count)``
+    o : ``Out(stream.Signature(shape))``
+    source : ``Out(range(count))``
+        The input the beat on ``o`` comes from.
+    """
+
+    def __init__(self, shape, count=2):
+        if not isinstance(count, int) or count < 2:
+            raise ValueError(f"Input count must be an integer of at least 2, not {count!r}")
+        self._count = count
+        super().__init__({
+            "i": In(stream.Signature(shape)).array(count),
+            "o": Out(stream.Signature(shape)),
+            "source": Out(range(count)),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        locked = Signal()           # inside a frame of `owner`
+        owner = Signal.like(self.source)
+        first_waiting = owner       # any value: nothing waits
+        for n in reversed(range(self._count)):
+            first_waiting = Mux(self.i[n].valid, n, first_waiting)
+        m.d.comb += self.source.eq(Mux(locked, owner, first_waiting))
+        chosen = Array(self.i)[self.source]
+        m.d.comb += [self.o.valid.eq(chosen.valid), self.o.payload.eq(chosen.payload)]
+        for n, port in enumerate(self.i):
+            m.d.comb += port.ready.eq((self.source == n) & self.o.ready)
+        with m.If(self.o.valid & self.o.ready):
+            m.d.sync += [owner.eq(self.source), locked.eq(~self.o.p.eof)]
         return m

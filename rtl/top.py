@@ -15,7 +15,7 @@ work after a frame is a few thousand cycles, hidden behind the host link (``docs
 """
 
 from amaranth.hdl import *
-from amaranth.lib import enum, stream, wiring
+from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
 
@@ -29,7 +29,7 @@ from .kalman import KalmanFilter
 from .protocol import EventKind, PacketDecoder, RecordEncoder, RecordKind, config_layout
 from .roi import RoiCapture, window_layout
 from .segment import RoiSegment
-from .stream import Broadcast, Register, map_beats, pixel_layout
+from .stream import Broadcast, FrameMerge, Register, map_beats, pixel_layout
 from .threshold import Polarity, SharedThreshold
 from .window import check_positive, check_window_size
 
@@ -160,7 +160,10 @@ class Top(wiring.Component):
                                                             max_height=height_max)
         m.submodules.roi_split = roi_split = Broadcast(pixel_layout(9))
         m.submodules.segment = segment = RoiSegment(k=self._max_window, max_roi=roi,
-                                                    own_threshold=False)
+                                                    standalone=False)
+        # The centroid takes the frame's marks, then the silhouette (never at once: the
+        # silhouette needs the whole frame through first).
+        m.submodules.centroid_in = centroid_in = FrameMerge(pixel_layout(1))
         restart = Signal()
         m.submodules.kalman = kalman = ResetInserter(restart)(KalmanFilter())
         # The decoder's pixel (a gray conversion after its replay ring) is registered before
@@ -169,14 +172,15 @@ class Top(wiring.Component):
         wiring.connect(m, decoder.pixels, pixels_reg.i)
         wiring.connect(m, pixels_reg.o, threshold.i[0])
         wiring.connect(m, threshold.o0, binary.i)
-        for n, kernel in enumerate((centroid, blobs, sky_limit)):
-            _bits(m, binary.o[n], kernel.i, 0, 1)
+        for n, kernel_in in enumerate((centroid_in.i[0], blobs.i, sky_limit.i)):
+            _bits(m, binary.o[n], kernel_in, 0, 1)
+        wiring.connect(m, segment.silhouette, centroid_in.i[1])
+        wiring.connect(m, centroid_in.o, centroid.i)
         wiring.connect(m, binary.o[3], roi_capture.i)
         wiring.connect(m, roi_capture.o, roi_split.i)
         _bits(m, roi_split.o[0], threshold.i[1], 1, 9)     # the gray ROI
         _bits(m, roi_split.o[1], segment.marker, 0, 1)     # the binary ROI, the recall's marker
         wiring.connect(m, threshold.o1, segment.mask)
-        m.d.comb += segment.silhouette.ready.eq(1)
 
         # --- configuration and the state a good frame commits ------------------------------------
         cfg = Signal(config_layout, init=_power_on(self._max_window))
@@ -217,8 +221,8 @@ class Top(wiring.Component):
         roi_window = Signal(windows)
         gate = Signal(windows)
         m.d.comb += roi_capture.window.eq(roi_window)
-        for kernel in (centroid, blobs):
-            m.d.comb += [kernel.gate.eq(gate), kernel.gate_en.eq(1)]
+        m.d.comb += [blobs.gate.eq(gate), blobs.gate_en.eq(1), centroid.gate.eq(gate),
+                     centroid.gate_en.eq(centroid_in.source == 0)]    # the silhouette: ungated
 
         # --- a frame's results -------------------------------------------------------------------
         global_moments = Signal(frame_moments)
@@ -228,15 +232,25 @@ class Top(wiring.Component):
         passes = Signal(8)
         not_converged = Signal()
         silhouette = Signal(roi_moments)
+        # The centroid's first record of a frame is the frame's, the second the silhouette's.
         results = {"global": (centroid.o, global_moments), "blob": (blobs.o, blob),
                    "sky": (sky_limit.o, limit_seen), "captured": (roi_capture.captured, stored),
-                   "silhouette": (segment.moments, silhouette)}
+                   "silhouette": (centroid.o, silhouette)}
         got = Signal(len(results) + 1)          # the last bit: the recall status
         index = {name: n for n, name in enumerate(results)}
-        for n, (port, target) in enumerate(results.values()):
-            m.d.comb += port.ready.eq(~got[n])
-            with m.If(port.valid & ~got[n]):
-                m.d.sync += [got[n].eq(1), target.eq(port.p)]
+        for n, (name, (port, target)) in enumerate(results.items()):
+            wanted = ~got[n]
+            if name == "silhouette":
+                wanted &= got[index["global"]]
+            with m.If(wanted):
+                m.d.comb += port.ready.eq(1)
+                with m.If(port.valid):
+                    # Field by field: the silhouette's moments are narrower than the frame's.
+                    m.d.sync += got[n].eq(1)
+                    if isinstance(target, data.View):
+                        m.d.sync += [target[field].eq(port.p[field]) for field, _ in target.shape()]
+                    else:
+                        m.d.sync += target.eq(port.p)
         m.d.comb += segment.status.ready.eq(~got[-1])
         with m.If(segment.status.valid & ~got[-1]):
             m.d.sync += [got[-1].eq(1), passes.eq(segment.status.p.passes),

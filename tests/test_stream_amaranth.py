@@ -1,13 +1,16 @@
+# amaranth: UnusedElaboratable=no
 """The stream plumbing of the top in Amaranth's simulator: the pipeline register keeps every
-beat in order under random gaps on both sides and runs at one beat per cycle."""
+beat in order under random gaps on both sides and runs at one beat per cycle; the frame merge
+passes whole frames of several streams, never interleaved."""
 
 import random
 
 import pytest
 from amaranth.sim import Simulator
 
-from lanner.rtl.stream import Register, pixel_layout
-from lanner.sim.amaranth_stream import run_stream_kernel
+from lanner.rtl.stream import FrameMerge, Register, pixel_layout
+from lanner.sim.amaranth_stream import receive, run_stream_kernel, send
+from lanner.sim.frames import frame_beats
 
 LAYOUT = pixel_layout(8)
 
@@ -45,3 +48,51 @@ def test_register_takes_a_beat_per_cycle():
     sim.add_testbench(bench)
     sim.run()
     assert cycles[0] >= 98
+
+
+def frames_of(stream, count, rng):
+    """Small frames whose pixels name their stream and frame."""
+    return [[{**beat, "data": [stream * 100 + n]}
+             for beat in frame_beats([[0] * rng.randrange(1, 4)] * rng.randrange(1, 4))]
+            for n in range(count)]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_frame_merge_passes_whole_frames(seed):
+    rng = random.Random(seed)
+    streams = [frames_of(n, 6, rng) for n in range(3)]
+    dut = FrameMerge(LAYOUT, 3)
+    got = []
+
+    def source(n):
+        async def run(ctx):
+            await send(ctx, dut.i[n], LAYOUT, [b for f in streams[n] for b in f],
+                       random.Random(seed * 10 + n), 0.4)
+        return run
+
+    async def sink(ctx):
+        total = sum(len(f) for frames in streams for f in frames)
+        got.extend(await receive(ctx, dut.o, LAYOUT, total, random.Random(seed), 0.3))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    for n in range(3):
+        sim.add_testbench(source(n), background=True)
+    sim.add_testbench(sink)
+    sim.run()
+    # Cut the output at each eof: every piece is one whole input frame, each stream in order.
+    pieces, piece = [], []
+    for beat in got:
+        piece.append(beat)
+        if beat["eof"]:
+            pieces.append(piece)
+            piece = []
+    assert piece == []
+    for n, frames in enumerate(streams):
+        assert [p for p in pieces if p[0]["data"][0] // 100 == n] == frames
+    assert len(pieces) == sum(len(frames) for frames in streams)
+
+
+def test_frame_merge_rejects_one_input():
+    with pytest.raises(ValueError, match="at least 2, not 1"):
+        FrameMerge(LAYOUT, 1)
