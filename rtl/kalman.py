@@ -3,8 +3,8 @@
 One measurement (or a miss) in per frame, one prediction for the next frame out. The three axes
 are processed one after the other by one datapath: a restoring divider for the reciprocal 1/S of
 each axis update (32 cycles), and one step unit, ``dest = clamp(base ± round(a·b / 2**shift))``,
-on a time-shared 33 × 33 signed multiplier (operands registered, product registered: three
-cycles per step). A new track's state, the update and the prediction are lists of such steps;
+on a time-shared 33 × 33 signed multiplier (controls decoded, operands registered, product
+registered: four cycles per step). A new track's state, the update and the prediction are lists of such steps;
 the prediction's sums are products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is
 ``a·2**j``, or ``a`` rounded by ``-j`` bits), so one adder and one clamp make every state change
 and the state can live in a small LUT RAM with one write port (two copies: two read ports)
@@ -185,13 +185,14 @@ class KalmanFilter(wiring.Component):
         mul_b = Signal(signed(WORD + 1))
         product = Signal(signed(2 * WORD + 2))
         step = Signal(range(len(_STEPS)))
-        phase = Signal(2)       # 0 operands, 1 product, 2 use
+        phase = Signal(2)       # 0 decode, 1 operands, 2 product, 3 use
 
-        # Each step's decoded controls: addresses, which source each input takes, the constant.
+        # Each step's controls (addresses, which source each input takes, the constant), decoded
+        # into registers during the step's first cycle: the decode stays out of the paths
+        # through the register file and the adder (timing).
         a_addr, b_addr, base_addr, dest_addr = (Signal(5, name=n) for n in
                                                 ("a_addr", "b_addr", "base_addr", "dest_addr"))
         a_sources = {None: 0, "q": q, "r": r, "v_var": self.v_var}
-        b_sources = {"inv": quotient, "const": 0}
         base_sources = {None: 0, "z": z[axis], "acc": acc}
         a_from = Signal(range(len(a_sources) + 1))
         b_from = Signal(range(3))
@@ -221,9 +222,22 @@ class KalmanFilter(wiring.Component):
                     m.d.comb += [shift_cov.eq(shift == F_COV), subtract.eq(minus),
                                  variance.eq(dest in ("p00", "p11")), to_acc.eq(dest == "acc"),
                                  to_p.eq(dest == "p"), to_p00.eq(dest == "p00")]
+        # The decode, registered: a step's first cycle (phase 0) loads its controls.
+        decoded = {"a_addr": a_addr, "b_addr": b_addr, "base_addr": base_addr,
+                   "dest_addr": dest_addr, "a_from": a_from, "b_from": b_from,
+                   "base_from": base_from, "b_const": b_const, "shift_cov": shift_cov,
+                   "subtract": subtract, "variance": variance, "to_acc": to_acc, "to_p": to_p,
+                   "to_p00": to_p00}
+        controls = {}
+        for name, control in decoded.items():
+            registered = Signal.like(control, name=name)
+            m.d.sync += registered.eq(control)
+            controls[name] = registered
+        (a_addr, b_addr, base_addr, dest_addr, a_from, b_from, base_from, b_const, shift_cov,
+         subtract, variance, to_acc, to_p, to_p00) = controls.values()
         m.d.comb += [
             read_a.addr.eq(Mux(state == _State.DIVIDE, address("p00"),
-                               Mux(phase == 2, base_addr, a_addr))),
+                               Mux(phase == 3, base_addr, a_addr))),
             read_b.addr.eq(b_addr),
         ]
         a_value = Array([*a_sources.values(), read_a.data])[a_from]
@@ -237,7 +251,7 @@ class KalmanFilter(wiring.Component):
         as_variance, variance_over = _variance(total)
         as_word, word_over = _word(total)
         result = Mux(variance, as_variance, as_word)
-        use = (state == _State.STEPS) & (phase == 2)
+        use = (state == _State.STEPS) & (phase == 3)
         for write in writes:
             m.d.comb += [write.addr.eq(dest_addr), write.data.eq(result),
                          write.en.eq(use & ~to_acc)]
@@ -296,10 +310,12 @@ class KalmanFilter(wiring.Component):
 
             with m.Case(_State.STEPS):
                 with m.If(phase == 0):
-                    m.d.sync += [mul_a.eq(a_value), mul_b.eq(b_value), phase.eq(1)]
+                    m.d.sync += phase.eq(1)
                 with m.Elif(phase == 1):
+                    m.d.sync += [mul_a.eq(a_value), mul_b.eq(b_value), phase.eq(2)]
+                with m.Elif(phase == 2):
                     # Only here: a simulator need not multiply every cycle.
-                    m.d.sync += [product.eq(mul_a * mul_b), phase.eq(2)]
+                    m.d.sync += [product.eq(mul_a * mul_b), phase.eq(3)]
                 with m.Else():
                     m.d.sync += phase.eq(0)
                     with m.If(to_acc):

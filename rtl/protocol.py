@@ -16,6 +16,7 @@ from amaranth.lib.wiring import In, Out
 from ..golden.protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, RECORD_HEADER, RESULT,
                                TRAILER, Error, PacketType, RecordType)
 from ..golden.top import NO_SEQ
+from .compare import at_least, at_most, greater_than
 from .gray import gray
 from .stream import pixel_layout
 from .window import check_positive
@@ -154,14 +155,14 @@ class PacketDecoder(wiring.Component):
 
     def _config_ok(self, c):
         def window(k):
-            return k[0] & (k >= 3) & (k <= self._max_window)
+            return k[0] & at_least(k, 3) & at_most(k, self._max_window)
 
         def offset(v):
-            return (v >= -256) & (v <= 255)
+            return at_least(v, -256) & at_most(v, 255)
         noise_ok = Cat(*((c[name] >> 24) == 0 for name in ("q", "q_wing", "r", "r_wing", "v_var")))
         return (window(c.k_g) & window(c.k_r) & offset(c.c_g) & offset(c.c_r)
-                & (c.polarity >= 1) & (c.polarity <= 3) & (c.max_passes != 0)
-                & (c.confirm_m >= 1) & (c.confirm_m <= 8) & (c.confirm_n >= 1)
+                & at_least(c.polarity, 1) & at_most(c.polarity, 3) & (c.max_passes != 0)
+                & at_least(c.confirm_m, 1) & at_most(c.confirm_m, 8) & at_least(c.confirm_n, 1)
                 & (c.confirm_n <= c.confirm_m) & (c.blob_max != 0) & (c.blob_min != 0)
                 & noise_ok.all())
 
@@ -221,10 +222,11 @@ class PacketDecoder(wiring.Component):
         config_ok = Signal()
         with m.If(~(is_frame | is_config | is_reset)):
             m.d.sync += problem.eq(Error.BAD_TYPE)
-        with m.Elif(is_frame & (head.format > 1)):
+        with m.Elif(is_frame & greater_than(head.format, 1)):
             m.d.sync += problem.eq(Error.BAD_FORMAT)
-        with m.Elif(is_frame & ((head.width == 0) | (head.width > self._max_width)
-                                | (head.height == 0) | (head.height > self._max_height))):
+        with m.Elif(is_frame & ((head.width == 0) | greater_than(head.width, self._max_width)
+                                | (head.height == 0)
+                                | greater_than(head.height, self._max_height))):
             m.d.sync += problem.eq(Error.OVERSIZE)
         with m.Elif(head.length != expected):
             m.d.sync += problem.eq(Error.BAD_LENGTH)

@@ -7,6 +7,7 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import ceil_log2
 
 from ..golden.roi import MAX_ROI
+from .compare import greater_than
 from .frame import FramePosition, follow
 from .stream import pixel_layout
 from .window import check_positive
@@ -94,15 +95,17 @@ class RoiCapture(wiring.Component):
         x0, y0, x1, y1 = (Signal(signed(layout["x"].shape.width + 2), name=n)
                           for n in ("x0", "y0", "x1", "y1"))
         w = self.window
+        cut_w = Mux(greater_than(w.w, roi), roi, w.w)
+        cut_h = Mux(greater_than(w.h, roi), roi, w.h)
         with m.If(start):
             m.d.sync += [
                 x0.eq(w.x), y0.eq(w.y),
-                x1.eq(w.x + Mux(w.w > roi, roi, w.w)), y1.eq(w.y + Mux(w.h > roi, roi, w.h)),
+                x1.eq(w.x + cut_w), y1.eq(w.y + cut_h),
             ]
         cur_x0 = Mux(start, w.x, x0)
         cur_y0 = Mux(start, w.y, y0)
-        cur_x1 = Mux(start, w.x + Mux(w.w > roi, roi, w.w), x1)
-        cur_y1 = Mux(start, w.y + Mux(w.h > roi, roi, w.h), y1)
+        cur_x1 = Mux(start, w.x + cut_w, x1)
+        cur_y1 = Mux(start, w.y + cut_h, y1)
         x, y = position.x, position.y
         inside = (x >= cur_x0) & (x < cur_x1) & (y >= cur_y0) & (y < cur_y1)
         # Stored at (y - max(y0, 0)) · max_roi + (x - max(x0, 0)).
@@ -134,8 +137,8 @@ class RoiCapture(wiring.Component):
             m.d.sync += [finishing.eq(1),
                          end_width.eq(Mux(position.first_line, position.x, position.last_x) + 1),
                          end_height.eq(position.y + 1)]
-        cx0 = Mux(x0 < 0, 0, x0)
-        cy0 = Mux(y0 < 0, 0, y0)
+        cx0 = Mux(x0[-1], 0, x0)
+        cy0 = Mux(y0[-1], 0, y0)
         cx1 = Mux(x1 > end_width, end_width, x1)
         cy1 = Mux(y1 > end_height, end_height, y1)
         empty = (cx1 <= cx0) | (cy1 <= cy0)

@@ -13,7 +13,7 @@ one. See ``docs/streams.md``.
 """
 
 from amaranth.hdl import *
-from amaranth.lib import data, fifo, stream, wiring
+from amaranth.lib import data, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 __all__ = ["frame_layout", "pixel_layout", "check_lanes", "map_beats", "Broadcast", "Register",
@@ -103,7 +103,7 @@ class Broadcast(wiring.Component):
 
 class Register(wiring.Component):
     """A pipeline register on a stream: ``o`` is driven from flip-flops and ``i.ready`` too, so
-    no combinational path crosses it either way; one beat per cycle, two cycles of latency.
+    no combinational path crosses it either way; one beat per cycle, one cycle of latency.
 
     Parameters
     ----------
@@ -122,15 +122,24 @@ class Register(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        # Three entries: a buffered FIFO's write side sees its level a cycle late, so two
-        # would halve the rate.
-        m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=self._width, depth=3)
+        # A skid buffer in flip-flops: the output register, and a second register for the beat
+        # that arrives while the output stalls; ``i.ready`` is "the second one is empty".
+        out = Signal(self._width)
+        out_valid = Signal()
+        skid = Signal(self._width)
+        skid_full = Signal()
         m.d.comb += [
-            queue.w_data.eq(Value.cast(self.i.payload)), queue.w_en.eq(self.i.valid),
-            self.i.ready.eq(queue.w_rdy),
-            Value.cast(self.o.payload).eq(queue.r_data), self.o.valid.eq(queue.r_rdy),
-            queue.r_en.eq(self.o.ready),
+            self.i.ready.eq(~skid_full),
+            self.o.valid.eq(out_valid),
+            Value.cast(self.o.payload).eq(out),
         ]
+        with m.If(~out_valid | self.o.ready):
+            with m.If(skid_full):
+                m.d.sync += [out.eq(skid), out_valid.eq(1), skid_full.eq(0)]
+            with m.Else():
+                m.d.sync += [out.eq(Value.cast(self.i.payload)), out_valid.eq(self.i.valid)]
+        with m.Elif(self.i.valid & ~skid_full):
+            m.d.sync += [skid.eq(Value.cast(self.i.payload)), skid_full.eq(1)]
         return m
 
 

@@ -6,6 +6,7 @@ from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for, ceil_log2
 
 from ..golden.threshold import Polarity
+from .compare import at_least, at_most
 from .stream import Register, check_lanes, frame_layout, map_beats, pixel_layout
 from .window import WindowGenerator, check_max_width, check_window_size
 
@@ -91,9 +92,9 @@ class AdaptiveThreshold(wiring.Component):
         m = Module()
         k = self._k
         # The runtime window: half-width and k² (registered, so no multiplier chains).
-        usable = (self.window >= 3) & self.window[0]
+        usable = at_least(self.window, 3) & self.window[0]
         if (1 << len(self.window)) - 1 > k:   # else the port cannot exceed k (and lint says so)
-            usable &= self.window <= k
+            usable &= at_most(self.window, k)
         half = Signal(range(k // 2 + 1))
         m.d.comb += half.eq(Mux(usable, self.window >> 1, k // 2))
         k2 = Signal(range(k * k + 1))

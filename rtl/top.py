@@ -24,6 +24,7 @@ from ..golden.protocol import RESULT, Error, NO_HORIZON, encode_config
 from ..golden.system import Flags
 from ..golden.top import power_on_config
 from .blobs import Blobs, SkyLimit
+from .compare import greater_than, less_than
 from .centroid import Centroid, moments_layout
 from .kalman import KalmanFilter
 from .protocol import EventKind, PacketDecoder, RecordEncoder, RecordKind, config_layout
@@ -211,12 +212,12 @@ class Top(wiring.Component):
                                  Mux(sky_known, sky_estimate, head.height + cfg.sky_margin)))
         below = limit - cfg.sky_margin
         sky_now = Signal(16)
-        m.d.comb += sky_now.eq(Mux(below < 0, 0, Mux(below > head.height, head.height, below)))
+        m.d.comb += sky_now.eq(Mux(below[-1], 0, Mux(below > head.height, head.height, below)))
         cut = Signal(windows)
         room = sky_now - window.y
         m.d.comb += cut.eq(window)
         with m.If(window.y + window.h > sky_now):
-            m.d.comb += cut.h.eq(Mux(room < 0, 0, Mux(room < window.h, room, window.h)))
+            m.d.comb += cut.h.eq(Mux(room[-1], 0, Mux(room < window.h, room, window.h)))
         sky = Signal(16)                        # this frame's
         roi_window = Signal(windows)
         gate = Signal(windows)
@@ -291,10 +292,12 @@ class Top(wiring.Component):
 
         half_px = 1 << (F_POS - 1)
         half_max = (roi - 1) // 2
-        half = Mux((span >> 1) + cfg.margin > half_max, half_max, (span >> 1) + cfg.margin)
+        wanted_half = Signal(signed(21))
+        m.d.comb += wanted_half.eq((span >> 1) + cfg.margin)
+        half = Mux(greater_than(wanted_half, half_max), half_max, wanted_half)
 
         def saturate(value, low, high):
-            return Mux(value < low, low, Mux(value > high, high, value))
+            return Mux(less_than(value, low), low, Mux(greater_than(value, high), high, value))
 
         # Coordinates beyond these give the same (empty) capture and gate as the exact ones.
         m.d.comb += [

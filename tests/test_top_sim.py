@@ -112,10 +112,9 @@ USB_HS_BULK_RATE = (53_248, 60_000)
 @pytest.mark.slow
 def test_cynthion_build_at_usb_rate():
     # The Cynthion build's own sizes: equal to golden at those sizes with the bytes arriving at
-    # the bulk rate, and a frame streamed at that rate (as from a camera: the device is idle
-    # when it starts) never has more bytes waiting than the device buffers (rtl.usb.UsbBridge's
-    # FIFO and the OUT endpoint's second packet), so the host is never NAKed. Frames back to back
-    # can wait longer after a frame with ROI work (docs/hardware.md): not covered.
+    # the bulk rate, one frame at a time (as from a camera: the device is idle when each starts)
+    # and back to back (a file), and never more bytes waiting than the device buffers
+    # (rtl.usb.UsbBridge's FIFO and the OUT endpoint's second packet): the host is never NAKed.
     from lanner.bitstream.boards import TARGETS
     from lanner.rtl.usb import MAX_PACKET, RX_DEPTH
 
@@ -130,7 +129,8 @@ def test_cynthion_build_at_usb_rate():
     golden = Device(**build).feed(b"".join(packets))
     assert first_difference(golden, got) is None
     assert sum(r.detected for r in results(golden)) > 5
-    buffered = RX_DEPTH + MAX_PACKET
-    assert model.max_backlog <= buffered, f"{model.max_backlog} bytes waited, {buffered} buffered"
     together = FastModel(**build)
     assert first_difference(golden, together.feed(b"".join(packets), rate=USB_HS_BULK_RATE)) is None
+    buffered = RX_DEPTH + MAX_PACKET
+    waited = {"one at a time": model.max_backlog, "back to back": together.max_backlog}
+    assert max(waited.values()) <= buffered, f"bytes waited: {waited}, {buffered} buffered"
