@@ -3,12 +3,12 @@
 One measurement (or a miss) in per frame, one prediction for the next frame out. The three axes
 are processed one after the other by one datapath: a restoring divider for the reciprocal 1/S of
 each axis update (32 cycles), and one step unit, ``dest = clamp(base ± round(a·b / 2**shift))``,
-on a time-shared 33 × 33 signed multiplier (controls decoded, operands registered, product
-registered: four cycles per step). A new track's state, the update and the prediction are lists of such steps;
+on a time-shared 33 × 33 signed multiplier (controls decoded, the two operands read and
+registered one after the other, product registered: five cycles per step). A new track's state, the update and the prediction are lists of such steps;
 the prediction's sums are products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is
 ``a·2**j``, or ``a`` rounded by ``-j`` bits), so one adder and one clamp make every state change
-and the state can live in a small LUT RAM with one write port (two copies: two read ports)
-rather than in flip-flops with a multiplexer per source. The arithmetic, rounding and
+and the state can live in a small LUT RAM with one write port and one read port rather than
+in flip-flops with a multiplexer per source. The arithmetic, rounding and
 saturation are exactly those of the golden model, step for step.
 """
 
@@ -163,11 +163,10 @@ class KalmanFilter(wiring.Component):
         r_raw = Mux(axis == 2, self.r_wing, self.r)
         r = Mux(r_raw == 0, 1, r_raw)
 
-        # --- register file: two copies written together, one read port each -------------------
-        files = [Memory(shape=signed(WORD), depth=32, init=[]) for _ in range(2)]
-        m.submodules.file_a, m.submodules.file_b = files
-        writes = [file.write_port() for file in files]
-        read_a, read_b = (file.read_port(domain="comb") for file in files)
+        # --- register file: one read port, so a step reads its operands and its base in turn -----
+        m.submodules.file = file = Memory(shape=signed(WORD), depth=32, init=[])
+        write = file.write_port()
+        read = file.read_port(domain="comb")
 
         def address(name):
             if name in _WORK:
@@ -185,7 +184,7 @@ class KalmanFilter(wiring.Component):
         mul_b = Signal(signed(WORD + 1))
         product = Signal(signed(2 * WORD + 2))
         step = Signal(range(len(_STEPS)))
-        phase = Signal(2)       # 0 decode, 1 operands, 2 product, 3 use
+        phase = Signal(range(5))    # 0 decode, 1 operand a, 2 operand b, 3 product, 4 use
 
         # Each step's controls (addresses, which source each input takes, the constant), decoded
         # into registers during the step's first cycle: the decode stays out of the paths
@@ -236,13 +235,12 @@ class KalmanFilter(wiring.Component):
         (a_addr, b_addr, base_addr, dest_addr, a_from, b_from, base_from, b_const, shift_cov,
          subtract, variance, to_acc, to_p, to_p00) = controls.values()
         m.d.comb += [
-            read_a.addr.eq(Mux(state == _State.DIVIDE, address("p00"),
-                               Mux(phase == 3, base_addr, a_addr))),
-            read_b.addr.eq(b_addr),
+            read.addr.eq(Mux(state == _State.DIVIDE, address("p00"),
+                             Mux(phase == 1, a_addr, Mux(phase == 2, b_addr, base_addr)))),
         ]
-        a_value = Array([*a_sources.values(), read_a.data])[a_from]
-        b_value = Array([quotient, b_const, read_b.data])[b_from]
-        base_value = Array([*base_sources.values(), read_a.data])[base_from]
+        a_value = Array([*a_sources.values(), read.data])[a_from]
+        b_value = Array([quotient, b_const, read.data])[b_from]
+        base_value = Array([*base_sources.values(), read.data])[base_from]
 
         # The rounded term, plus or minus, with one adder: (v + 2**(s-1)) >> s == ((v >> (s-1))
         # + 1) >> 1, and -((u + 1) >> 1) == (~u + 1) >> 1.
@@ -251,10 +249,8 @@ class KalmanFilter(wiring.Component):
         as_variance, variance_over = _variance(total)
         as_word, word_over = _word(total)
         result = Mux(variance, as_variance, as_word)
-        use = (state == _State.STEPS) & (phase == 3)
-        for write in writes:
-            m.d.comb += [write.addr.eq(dest_addr), write.data.eq(result),
-                         write.en.eq(use & ~to_acc)]
+        use = (state == _State.STEPS) & (phase == 4)
+        m.d.comb += [write.addr.eq(dest_addr), write.data.eq(result), write.en.eq(use & ~to_acc)]
 
         m.d.comb += [
             self.meas.ready.eq(state == _State.WAIT),
@@ -296,7 +292,7 @@ class KalmanFilter(wiring.Component):
             with m.Case(_State.DIVIDE):
                 with m.If(bit == WORD):
                     # Start: S = P00 + r.
-                    m.d.sync += [divisor.eq(read_a.data + r), remainder.eq(0), quotient.eq(0),
+                    m.d.sync += [divisor.eq(read.data + r), remainder.eq(0), quotient.eq(0),
                                  bit.eq(WORD - 1)]
                 with m.Else():
                     trial = Cat(C(1, 1), remainder)   # the dividend's bits are all ones
@@ -312,10 +308,12 @@ class KalmanFilter(wiring.Component):
                 with m.If(phase == 0):
                     m.d.sync += phase.eq(1)
                 with m.Elif(phase == 1):
-                    m.d.sync += [mul_a.eq(a_value), mul_b.eq(b_value), phase.eq(2)]
+                    m.d.sync += [mul_a.eq(a_value), phase.eq(2)]
                 with m.Elif(phase == 2):
+                    m.d.sync += [mul_b.eq(b_value), phase.eq(3)]
+                with m.Elif(phase == 3):
                     # Only here: a simulator need not multiply every cycle.
-                    m.d.sync += [product.eq(mul_a * mul_b), phase.eq(3)]
+                    m.d.sync += [product.eq(mul_a * mul_b), phase.eq(4)]
                 with m.Else():
                     m.d.sync += phase.eq(0)
                     with m.If(to_acc):

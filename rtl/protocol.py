@@ -16,7 +16,7 @@ from amaranth.lib.wiring import In, Out
 from ..golden.protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, RECORD_HEADER, RESULT,
                                TRAILER, Error, PacketType, RecordType)
 from ..golden.top import NO_SEQ
-from .compare import at_least, at_most, greater_than
+from .compare import at_least, at_most, greater_than, less_than
 from .gray import gray
 from .stream import pixel_layout
 from .window import check_positive
@@ -279,7 +279,7 @@ class PacketDecoder(wiring.Component):
                         head.as_value().word_select((count - len(MAGIC))[:4], 8).eq(byte),
                         count.eq(count + 1),
                     ]
-                    with m.If(count < HEADER.size - 2):
+                    with m.If(less_than(count, HEADER.size - 2)):
                         m.d.sync += crc.eq(crc16_byte(crc, byte))
                     with m.If(count == HEADER.size - 1):
                         m.d.sync += settling.eq(1)
@@ -429,7 +429,7 @@ class RecordEncoder(wiring.Component):
         busy = Signal()
         crc = Signal(16)
         in_body = index < total
-        body = Mux(index < RECORD_HEADER.size, header.word_select(index, 8), payload)
+        body = Mux(less_than(index, RECORD_HEADER.size), header.word_select(index, 8), payload)
         value = Mux(in_body, body, Mux(index == total, crc[:8], crc[8:]))
         last = index == total + 1
         with m.If(~busy & self.i.valid):

@@ -77,7 +77,7 @@ class AdaptiveThreshold(wiring.Component):
     def _central_sum(self, values, half):
         """Sum of the values within ``half`` of the middle one (``half`` a runtime signal)."""
         r = self._k // 2
-        terms = [value if e == r else Mux(abs(e - r) <= half, value, 0)
+        terms = [value if e == r else Mux(at_least(half, abs(e - r)), value, 0)
                  for e, value in enumerate(values)]
         # A balanced tree: log2(k) adders deep, not k - 1 (timing).
         while len(terms) > 1:

@@ -25,6 +25,7 @@ from amaranth.lib import data, stream, wiring
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
+from .compare import at_least
 from .frame import FramePosition, follow
 from .stream import check_lanes, frame_layout, map_beats
 
@@ -137,7 +138,7 @@ class LineBuffer(wiring.Component):
 
         with m.If(o.ready):
             m.d.sync += o.valid.eq(0)
-        with m.If(step & (cur_done >= r)):
+        with m.If(step & at_least(cur_done, r)):
             m.d.sync += [
                 o.valid.eq(1),
                 o.p.data.eq(Cat(*(rd.data[s] for s in reversed(range(k - 1))), pixel)),
@@ -229,7 +230,7 @@ class HorizontalWindow(wiring.Component):
         with m.If(o.ready):
             m.d.sync += valid.eq(0)
         last = virtual & (virtual_left == 1)
-        with m.If((accept | virtual) & (cur_count >= lookahead)):
+        with m.If((accept | virtual) & at_least(cur_count, lookahead)):
             m.d.sync += [
                 valid.eq(1),
                 markers.eq(Cat(cur_sof & (cur_count == lookahead), last, last & line_eof)),

@@ -81,12 +81,18 @@ def test_usb_device_elaborates_on_cynthion():
     platform = small.platform()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)      # LUNA's Record
-        plan = platform.prepare(small.design(), "lanner")
+        plan = platform.prepare(small.design(), "lanner", **small.overrides)
     lpf = plan.files["lanner.lpf"]
     for pin in ("F16", "G15", "D16", "E16", "F15", "E15"):       # AUX PHY data, clk, dir, nxt, stp
         assert f'SITE "{pin}"' in lpf
     rtlil = plan.files["lanner.il"]
     assert "EHXPLLL" in rtlil and "clk_usb" in rtlil and "clk_sync" in rtlil
+    # The board's synthesis options reach Yosys; the ROM they put in block RAM is LUNA's.
+    script = plan.files["lanner.ys"]
+    assert "synth_ecp5 -nowidelut" in script
+    assert 'setattr -set ram_style "block" *.get_descriptor/m:rom' in script
+    assert "\nmodule \\lanner.device.usb.USBControlEndpoint.StandardRequestHandler.get_descriptor\n" \
+        in rtlil and "memory width 32 size" in rtlil
 
 
 def test_85f_comparison_elaborates():
