@@ -258,7 +258,8 @@ class Blobs(wiring.Component):
                 m.d.comb += runs_r.addr.eq(base(bank) + j)
                 m.next = _State.SKIP_CHECK
             with m.State(_State.SKIP_CHECK):
-                with m.If((j < above) & (run.stop < ev.start)):
+                # j, k only count up to their bounds: != is < without a carry chain.
+                with m.If((j != above) & (run.stop < ev.start)):
                     m.d.sync += j.eq(j + 1)
                     m.next = _State.SKIP_READ
                 with m.Else():
@@ -270,7 +271,7 @@ class Blobs(wiring.Component):
                 m.d.comb += runs_r.addr.eq(base(bank) + k)
                 m.next = _State.SCAN_CHECK
             with m.State(_State.SCAN_CHECK):
-                with m.If((k < above) & (run.start <= ev.stop)):
+                with m.If((k != above) & (run.start <= ev.stop)):
                     m.d.sync += [find.eq(run.label), ret.eq(_Return.MERGE), k.eq(k + 1)]
                     m.next = _State.FIND
                 with m.Else():
@@ -355,7 +356,7 @@ class Blobs(wiring.Component):
             # Line end, 1: the blobs of the runs above that no run of this line continued.
             with m.State(_State.COMPLETE_READ):
                 m.d.comb += runs_r.addr.eq(base(bank) + k)
-                with m.If(k < above):
+                with m.If(k != above):
                     m.next = _State.COMPLETE_CHECK
                 with m.Else():
                     m.d.sync += k.eq(0)
@@ -367,7 +368,7 @@ class Blobs(wiring.Component):
             # Line end, 2: the runs of this line get their blobs' roots, so no label forwards.
             with m.State(_State.FIXUP_READ):
                 m.d.comb += runs_r.addr.eq(base(~bank) + k)
-                with m.If(k < here):
+                with m.If(k != here):
                     m.next = _State.FIXUP_CHECK
                 with m.Else():
                     m.next = _State.RELEASE

@@ -428,10 +428,10 @@ class RecordEncoder(wiring.Component):
                       Cat(request.code, request.detail).word_select(offset, 8))
         busy = Signal()
         crc = Signal(16)
-        in_body = index < total
         body = Mux(less_than(index, RECORD_HEADER.size), header.word_select(index, 8), payload)
-        value = Mux(in_body, body, Mux(index == total, crc[:8], crc[8:]))
         last = index == total + 1
+        in_body = (index != total) & ~last     # the index counts up to total + 1: no comparator
+        value = Mux(in_body, body, Mux(index == total, crc[:8], crc[8:]))
         with m.If(~busy & self.i.valid):
             m.d.sync += [busy.eq(1), index.eq(0), crc.eq(0xFFFF)]
         m.d.comb += [

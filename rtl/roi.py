@@ -177,7 +177,7 @@ class RoiCapture(wiring.Component):
         with m.If(position.done):
             m.d.sync += [rx.eq(0), ry.eq(0), base.eq(0), out_valid.eq(0)]
         with m.If((phase == _Phase.REPLAY) & advance):
-            with m.If(ry < size_h):
+            with m.If(ry != size_h):               # ry counts up to size_h: != is <
                 last_col = rx == size_w - 1
                 m.d.sync += [
                     out_valid.eq(1),

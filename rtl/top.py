@@ -306,17 +306,21 @@ class Top(wiring.Component):
             next_window.w.eq(2 * half + 1), next_window.h.eq(2 * half + 1),
         ]
 
-        result = Signal(8 * RESULT.size)
-        m.d.comb += encoder.result.eq(result)
+        # The record is read in place by the encoder: every field a register that holds still
+        # until the record is out, the few worked out from others latched when it is assembled
+        # (timing: no logic in front of the encoder's byte multiplexer).
+        latched = Signal(data.StructLayout({"flags": 3, "measured": 1, "detected": 1,
+                                            "wing": signed(32)}))
         record = _result(m, [
-            (frame, 4), (status, 1), (flags, 1), *_moments(global_moments), *_moments(blob),
-            (sky, 2), (stored.x, 2), (stored.y, 2), (stored.w, 2), (stored.h, 2), (passes, 1),
-            *_moments(silhouette), (measured, 1), (detected, 1),
-            (Mux(detected, x, 0), 4, True), (Mux(detected, y, 0), 4, True),
-            (Mux(detected, wing, 0), 4, True),
+            (frame, 4), (status, 1), (latched.flags, 1), *_moments(global_moments),
+            *_moments(blob), (sky, 2), (stored.x, 2), (stored.y, 2), (stored.w, 2),
+            (stored.h, 2), (passes, 1), *_moments(silhouette), (latched.measured, 1),
+            (latched.detected, 1), (Mux(latched.detected, x, 0), 4, True),
+            (Mux(latched.detected, y, 0), 4, True), (latched.wing, 4, True),
             (prediction.x, 4, True), (prediction.y, 4, True), (prediction.wing, 4, True),
             (prediction.var_x, 4), (prediction.var_y, 4), (prediction.var_wing, 4),
             (prediction.status, 1), (prediction.misses, 1), (prediction.saturated, 1)])
+        m.d.comb += encoder.result.eq(record)
 
         event = decoder.events
         request = encoder.i
@@ -403,7 +407,7 @@ class Top(wiring.Component):
                     m.d.sync += [
                         centre_x.eq((prediction.x + half_px) >> F_POS),
                         centre_y.eq((prediction.y + half_px) >> F_POS),
-                        span.eq(Mux(prediction.wing + half_px < 0, 0,
+                        span.eq(Mux((prediction.wing + half_px)[-1], 0,
                                     (prediction.wing + half_px) >> F_POS)),
                     ]
                     m.next = _State.ASSEMBLE
@@ -428,7 +432,9 @@ class Top(wiring.Component):
                     m.next = _State.ASSEMBLE
 
             with m.State(_State.ASSEMBLE):
-                m.d.sync += result.eq(record)
+                m.d.sync += [latched.flags.eq(flags), latched.measured.eq(measured),
+                             latched.detected.eq(detected),
+                             latched.wing.eq(Mux(detected, wing, 0))]
                 m.next = _State.RECORD
 
             with m.State(_State.RECORD):

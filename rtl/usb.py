@@ -37,9 +37,10 @@ EP_IN = 0x81
 MAX_PACKET = 512        # bulk, high speed
 MANUFACTURER = "lanner"
 PRODUCT = "lanner sense-and-avoid front end"
-# Bytes buffered between the endpoints and the core; RX covers the pipeline's pause after a
-# frame at the USB rate (docs/hardware.md).
-RX_DEPTH = 4096
+# Bytes buffered between the endpoints and the core. RX covers what arrives at the full bulk
+# rate while the pipeline finishes a frame (its ROI work, its record) before it takes the next
+# one's bytes: 10.7 KB waited with frames back to back in the slow test (docs/hardware.md).
+RX_DEPTH = 16384
 TX_DEPTH = 256
 
 
