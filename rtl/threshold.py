@@ -111,9 +111,10 @@ class AdaptiveThreshold(wiring.Component):
         # (2k²)(p + c) <= 2S + k²; bright pixels compare 255 - p with the sum 255k² - S.
         lanes = range(self._lanes)
         rhs = signed(bits_for(511 * k * k) + 1)
-        terms_layout = frame_layout(data.ArrayLayout(data.StructLayout({
-            "dark": signed(11), "dark_rhs": rhs, "bright": signed(11), "bright_rhs": rhs,
-            "pixel": unsigned(8 if self._keep_pixel else 0)}), self._lanes))
+        fields = {"dark": signed(11), "dark_rhs": rhs, "bright": signed(11), "bright_rhs": rhs}
+        if self._keep_pixel:
+            fields["pixel"] = unsigned(8)
+        terms_layout = frame_layout(data.ArrayLayout(data.StructLayout(fields), self._lanes))
         terms = stream.Signature(terms_layout).create()
         map_beats(m, window.o, terms)
         for lane in lanes:
@@ -125,8 +126,9 @@ class AdaptiveThreshold(wiring.Component):
                 terms.p.data[lane].dark_rhs.eq(2 * box + k2),
                 terms.p.data[lane].bright.eq(255 - p + self.c),
                 terms.p.data[lane].bright_rhs.eq(k2_511 - 2 * box),
-                terms.p.data[lane].pixel.eq(p),
             ]
+            if self._keep_pixel:
+                m.d.comb += terms.p.data[lane].pixel.eq(p)
         m.submodules.terms = terms_reg = Register(terms_layout)
         wiring.connect(m, terms, terms_reg.i)
         marked = stream.Signature(self.o.p.shape()).create()
@@ -135,8 +137,8 @@ class AdaptiveThreshold(wiring.Component):
             t = terms_reg.o.p.data[lane]
             dark = (2 * k2) * t.dark <= t.dark_rhs
             bright = (2 * k2) * t.bright <= t.bright_rhs
-            m.d.comb += marked.p.data[lane].eq(
-                Cat((self.polarity[0] & dark) | (self.polarity[1] & bright), t.pixel))
+            mark = (self.polarity[0] & dark) | (self.polarity[1] & bright)
+            m.d.comb += marked.p.data[lane].eq(Cat(mark, t.pixel) if self._keep_pixel else mark)
         m.submodules.out = out = Register(self.o.p.shape())
         wiring.connect(m, marked, out.i)
         wiring.connect(m, out.o, wiring.flipped(self.o))
