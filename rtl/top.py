@@ -1,17 +1,18 @@
 """The device on its byte streams, the twin of :mod:`lanner.golden.top`.
 
 Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of DESIGN §5
-(global threshold; gated centroid, blob candidate and sky limit; gray and binary ROI capture; ROI
-segmentation with recall, its threshold the global one, free once the frame is through; Kalman
-filter) → :class:`~lanner.rtl.protocol.RecordEncoder` → record
-bytes, equal byte for byte to :class:`lanner.golden.top.Device`'s.
+(global threshold; gated centroid, blob candidate and sky limit; one ROI capture of gray and
+marks; ROI segmentation with recall, through the same threshold and centroid once the frame is
+through them; Kalman filter) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
+equal byte for byte to :class:`lanner.golden.top.Device`'s.
 
 A controller runs each frame's scalar work (``golden.system.System.step``): before the frame it
 fixes the sky limit, the ROI and the gate; after it, once the trailer is known good, it turns
 the silhouette into a measurement (one shared divider), steps the filter, updates the
 confirmation and chooses the next ROI. It changes no state before the trailer's verdict, so a
-dropped frame leaves no trace. The next frame's pixels wait until the record is out: the ROI
-work after a frame is a few thousand cycles, hidden behind the host link (``docs/top.md``).
+dropped frame leaves no trace. The next frame's pixels wait until the record is out (its ROI,
+gate and sky rows depend on it); the host's bytes wait in the USB buffer meanwhile
+(``docs/top.md``, ``docs/hardware.md``).
 """
 
 from amaranth.hdl import *
