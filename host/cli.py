@@ -156,9 +156,15 @@ def _eval(args):
 def _bench(args):
     import json
 
+    from ..sim.fast import ModelError
+    from ..sim.runner import SimulationFailed
     from .bench import run_bench
 
-    figures = run_bench(minimum_s=args.seconds)
+    try:
+        figures = run_bench(minimum_s=args.seconds)
+    except (ModelError, SimulationFailed) as error:
+        print(f"lanner bench: {error}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(figures))
     else:

@@ -57,15 +57,26 @@ def cached_build(make, name, params):
     """The build of ``make(**params)``, made once per gateware version and parameters in the
     user's cache (``~/.cache/lanner/cocotb/``, keyed like the fast model's), so that ``lanner
     bench`` and the top's cocotb tests share one Verilator build."""
-    from .fast import _cache_root, _digest
-
-    build_dir = (_cache_root().parent / "cocotb" / _digest(params)).resolve()
+    build_dir = _cache_folder(params)
     build_dir.mkdir(parents=True, exist_ok=True)
     with open(build_dir / ".cached", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if (build_dir / name).is_file():
             return VerilatorBuild(name, build_dir / f"{name}.v", build_dir)
         return build(make(**params), name, build_dir)
+
+
+def _cache_folder(params):
+    """Where :func:`cached_build` keeps a build. The key also holds the cocotb install the
+    executable links to (its ``RUNPATH`` names that folder), so that a build made from another
+    virtual environment, perhaps deleted since, is not reused."""
+    import cocotb
+    from cocotb_tools import config
+
+    from .fast import _cache_root, _digest
+
+    key = _digest({**params, "cocotb": (cocotb.__version__, str(Path(config.libs_dir).resolve()))})
+    return (_cache_root().parent / "cocotb" / key).resolve()
 
 
 def _failures(results_xml):
@@ -106,6 +117,9 @@ def run(verilator_build, test_module, testcase, config, run_dir, seed=1):
             )
         except SystemExit:
             pass  # under pytest the runner exits on a failed test; results.xml says which
+        except RuntimeError as error:   # the simulator itself failed (to start)
+            log = run_dir / ("sim-waves.log" if waves else "sim.log")
+            raise SimulationFailed(f"{error} (see {log})") from None
         results = run_dir / "results.xml"
         if not results.is_file():
             raise SimulationFailed(f"simulation ended abnormally, no {results} (see its log)")

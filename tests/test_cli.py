@@ -56,3 +56,14 @@ def test_paper_pipeline_baseline_finds_a_lone_target():
     for (x, y, wing), (tx, ty) in zip(found[1:], truth[1:]):
         assert abs(x - tx) < 1.5 and abs(y - ty) < 1.5 and 9 <= wing <= 15
     assert np.isfinite(found[-1]).all()
+
+
+def test_bench_failure_is_a_one_line_error(monkeypatch, capsys):
+    from lanner.host import bench
+    from lanner.sim.runner import SimulationFailed
+
+    def broken(**_):
+        raise SimulationFailed("Command failed with return code: 127 (see sim.log)")
+    monkeypatch.setattr(bench, "run_bench", broken)
+    assert main(["bench", "--json"]) == 2
+    assert capsys.readouterr().err == "lanner bench: Command failed with return code: 127 (see sim.log)\n"
