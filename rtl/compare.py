@@ -13,6 +13,8 @@ __all__ = ["less_than", "at_most", "greater_than", "at_least"]
 
 def less_than(value, constant):
     """``value < constant`` for a signed or unsigned ``value`` and an integer ``constant``."""
+    if not isinstance(constant, int) or isinstance(constant, bool):
+        raise TypeError(f"Constant must be an integer, not {constant!r}")
     value = Value.cast(value)
     width = len(value)
     if value.shape().signed:

@@ -4,12 +4,13 @@ One measurement (or a miss) in per frame, one prediction for the next frame out.
 are processed one after the other by one datapath: a restoring divider for the reciprocal 1/S of
 each axis update (32 cycles), and one step unit, ``dest = clamp(base ± round(a·b / 2**shift))``,
 on a time-shared 33 × 33 signed multiplier (controls decoded, the two operands read and
-registered one after the other, product registered: five cycles per step). A new track's state, the update and the prediction are lists of such steps;
-the prediction's sums are products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is
-``a·2**j``, or ``a`` rounded by ``-j`` bits), so one adder and one clamp make every state change
-and the state can live in a small LUT RAM with one write port and one read port rather than
-in flip-flops with a multiplexer per source. The arithmetic, rounding and
-saturation are exactly those of the golden model, step for step.
+registered one after the other, product registered: five cycles per step). A new track's
+state, the update and the prediction are lists of such steps; the prediction's sums are
+products by constants (``a·2**(F_GAIN + j)`` rounded by F_GAIN is ``a·2**j``, or ``a`` rounded
+by ``-j`` bits), so one adder and one clamp make every state change and the state can live in a
+small LUT RAM with one write port and one read port rather than in flip-flops with a
+multiplexer per source. The arithmetic, rounding and saturation are exactly those of the
+golden model, step for step.
 """
 
 from amaranth.hdl import *
@@ -112,10 +113,6 @@ def _variance(value):
     assert P_MAX == (1 << P_BITS) - 1
     above, _ = _outside(value, P_BITS)
     return Mux(above, P_MAX, Mux(value[-1], 0, value)), above
-
-
-def _round_shift(value, shift):
-    return (value + (1 << (shift - 1))) >> shift
 
 
 class KalmanFilter(wiring.Component):

@@ -39,7 +39,7 @@ class RoiCapture(wiring.Component):
     Parameters
     ----------
     bits : int
-        Bits per pixel (8 for gray, 1 for binary).
+        Bits per pixel (8 for gray, 1 for binary; the top stores 9, the gray and its mark).
     max_roi : int
         Largest ROI side; the memory holds ``max_roi`` × ``max_roi`` pixels.
     max_width, max_height : int

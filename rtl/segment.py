@@ -4,8 +4,8 @@ The twin of :mod:`lanner.golden.segment`: the gray ROI runs through the adaptive
 polarities) and the closing into the recall's mask; the binary ROI is its marker; the silhouette
 goes out and, through a centroid accumulator, its moments. Inside the top the segmentation is not
 standalone: it runs after the frame, when the global threshold and centroid are idle, so it
-borrows them (:class:`~lanner.rtl.threshold.SharedThreshold`, :class:`~lanner.rtl.stream.FrameMerge`)
-and keeps only the closing and the recall.
+borrows them (:class:`~lanner.rtl.threshold.SharedThreshold`,
+:class:`~lanner.rtl.stream.FrameMerge`) and keeps only the closing and the recall.
 """
 
 from amaranth.hdl import *
@@ -30,7 +30,7 @@ class RoiSegment(wiring.Component):
     Parameters
     ----------
     k : int
-        Largest window of the ROI thresholds (build parameter).
+        Largest window of the ROI thresholds (build parameter; standalone only).
     max_roi : int
         Largest ROI side.
     standalone : bool
@@ -63,10 +63,14 @@ class RoiSegment(wiring.Component):
         Pulse on malformed input in any stage.
     """
 
-    def __init__(self, *, k, max_roi=MAX_ROI, standalone=True):
-        self._k = check_window_size(k)
-        self._max_roi = check_positive(max_roi, "Maximum ROI")
+    def __init__(self, *, k=None, max_roi=MAX_ROI, standalone=True):
         self._standalone = bool(standalone)
+        if standalone:
+            self._k = check_window_size(k)
+        elif k is not None:
+            raise ValueError(f"Window size k belongs to the ROI thresholds, which only a "
+                             f"standalone segmentation has, not k={k!r}")
+        self._max_roi = check_positive(max_roi, "Maximum ROI")
         members = {
             "marker": In(stream.Signature(pixel_layout(1))),
             "max_passes": In(8, init=MAX_PASSES),

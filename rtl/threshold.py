@@ -151,8 +151,9 @@ class SharedThreshold(wiring.Component):
 
     Frames take turns whole: a frame enters only when the previous one has left the kernel (its
     last binary beat is out), so the parameters change between frames only. Stream 0 goes
-    first when both wait, and its output also carries the gray pixels (``keep_pixel``). The inputs must be well-formed frames: a frame the kernel drops as
-    malformed never leaves it, and the other stream would wait for ever.
+    first when both wait, and its output also carries the gray pixels (``keep_pixel``). The
+    inputs must be well-formed frames: a frame the kernel drops as malformed never leaves it,
+    and the other stream would wait for ever.
 
     Parameters
     ----------
@@ -174,7 +175,7 @@ class SharedThreshold(wiring.Component):
     """
 
     def __init__(self, *, max_width, k):
-        self._max_width = max_width
+        self._max_width = check_max_width(max_width, 1)
         self._k = check_window_size(k)
         super().__init__({
             "i": In(stream.Signature(pixel_layout(8))).array(2),

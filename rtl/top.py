@@ -161,8 +161,7 @@ class Top(wiring.Component):
                                                             max_width=width_max,
                                                             max_height=height_max)
         m.submodules.roi_split = roi_split = Broadcast(pixel_layout(9))
-        m.submodules.segment = segment = RoiSegment(k=self._max_window, max_roi=roi,
-                                                    standalone=False)
+        m.submodules.segment = segment = RoiSegment(max_roi=roi, standalone=False)
         # The centroid takes the frame's marks, then the silhouette (never at once: the
         # silhouette needs the whole frame through first).
         m.submodules.centroid_in = centroid_in = FrameMerge(pixel_layout(1))
@@ -234,7 +233,11 @@ class Top(wiring.Component):
         passes = Signal(8)
         not_converged = Signal()
         silhouette = Signal(roi_moments)
-        # The centroid's first record of a frame is the frame's, the second the silhouette's.
+        # The centroid's first record of a frame is the frame's, the second the silhouette's:
+        # the silhouette's pixels come from the ROI's pass through the shared threshold, which
+        # starts only after the frame's last beat has left it, and the next frame's pixels wait
+        # for this frame's record. Letting them in earlier would need the records tagged with
+        # `centroid_in.source` instead.
         results = {"global": (centroid.o, global_moments), "blob": (blobs.o, blob),
                    "sky": (sky_limit.o, limit_seen), "captured": (roi_capture.captured, stored),
                    "silhouette": (centroid.o, silhouette)}

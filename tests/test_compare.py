@@ -29,3 +29,9 @@ def test_compare_with_constants_matches_the_operators(shape):
     sim.add_testbench(bench)
     sim.run()
     assert wrong == []
+
+
+@pytest.mark.parametrize("constant", [1.0, True, Signal(4)])
+def test_constant_must_be_an_integer(constant):
+    with pytest.raises(TypeError, match="Constant must be an integer, not"):
+        less_than(Signal(4), constant)

@@ -40,33 +40,61 @@ def synthetic_roi(rng, rows, cols):
     return gray, marker
 
 
-def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0]):
-    dut = RoiSegment(k=k, max_roi=MAX_ROI)
+def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=True):
+    """The cases through a RoiSegment, checked against golden. Not standalone (the top's), it
+    takes the ROI thresholds' mask instead of the gray ROI and gives no moments."""
+    dut = RoiSegment(k=k, max_roi=MAX_ROI) if standalone else \
+        RoiSegment(max_roi=MAX_ROI, standalone=False)
 
     def setup(ctx, dut):
-        ctx.set(dut.c, c)
+        if standalone:
+            ctx.set(dut.c, c)
         ctx.set(dut.max_passes, max_passes)
 
     pixels = sum(gray.size for gray, _ in cases)
+    if standalone:
+        first = {"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)])}
+    else:
+        masks = [golden.adaptive_threshold(g, k, c, golden.Polarity.BOTH).astype(int)
+                 for g, _ in cases]
+        first = {"mask": (pixel_layout(1), [b for mask in masks for b in frame_beats(mask)])}
+    outputs = {"silhouette": (pixel_layout(1), pixels), "status": (status_layout, len(cases))}
+    if standalone:
+        outputs["moments"] = (moments_layout(MAX_ROI, MAX_ROI), len(cases))
     got = simulate_ports(
         dut,
-        inputs={"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)]),
-                "marker": (pixel_layout(1), [b for _, mk in cases for b in frame_beats(mk.astype(int))])},
-        outputs={"silhouette": (pixel_layout(1), pixels),
-                 "status": (status_layout, len(cases)),
-                 "moments": (moments_layout(MAX_ROI, MAX_ROI), len(cases))},
-        seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
+        inputs={**first, "marker": (pixel_layout(1),
+                                    [b for _, mk in cases for b in frame_beats(mk.astype(int))])},
+        outputs=outputs, seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
     results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
     check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results],
                   got["status"])
-    check_records([r.moments._asdict() for r in results], got["moments"])
+    if standalone:
+        check_records([r.moments._asdict() for r in results], got["moments"])
     check_beats([r.silhouette.astype(int) for r in results], got["silhouette"])
     return results
 
 
+def cases(seed):
+    rng = np.random.default_rng(seed)
+    return real_rois() + [synthetic_roi(rng, 21, 27), synthetic_roi(rng, 9, 13)]
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_segment_amaranth(seed):
-    rng = np.random.default_rng(seed)
-    cases = real_rois() + [synthetic_roi(rng, 21, 27), synthetic_roi(rng, 9, 13)]
-    results = run(cases, k=7, c=8, seed=seed)
+    results = run(cases(seed), k=7, c=8, seed=seed)
     assert results[0].moments.count > 0, "the aircraft's silhouette should not be empty"
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_segment_amaranth_on_a_thresholded_mask(seed):
+    """The top's mode: the closing and the recall alone, on the shared threshold's mask."""
+    results = run(cases(seed), k=7, c=8, seed=seed, standalone=False)
+    assert results[0].moments.count > 0
+
+
+def test_segment_k_only_when_standalone():
+    with pytest.raises(ValueError, match="only a standalone segmentation has, not k=7"):
+        RoiSegment(k=7, standalone=False)
+    with pytest.raises(ValueError, match="odd integer of at least 3, not None"):
+        RoiSegment()
