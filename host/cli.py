@@ -22,6 +22,7 @@ def _run(args):
     import itertools
     import json
 
+    from ..golden.gray import gray as golden_gray
     from ..golden.sarse import CameraModel
     from .annotate import VideoAnnotator
     from .estimate import LEVEL, ThreatEstimator, find_scenario
@@ -56,7 +57,8 @@ def _run(args):
         def frames():
             for frame in source:
                 sent.append(frame)
-                yield frame
+                # Gray here is the golden twin of the device's conversion: the same records.
+                yield golden_gray(frame) if args.pixels == "gray" and frame.ndim == 3 else frame
 
         horizons = itertools.chain((own["horizon"] for own in ownship), itertools.repeat(None))
 
@@ -262,6 +264,11 @@ def main(argv=None):
                      help="relative-state estimator for range and risk (default: %(default)s)")
     run.add_argument("--video", type=Path,
                      help="also write an annotated MP4 video (ROI, blob, detection, status)")
+    run.add_argument("--pixels", choices=["bgr", "gray"], default="bgr",
+                     help="pixels sent: bgr (the device converts them to gray) or gray "
+                          "(converted here exactly as the device would: the same results from a "
+                          "third of the bytes, and the sim backend three times faster); "
+                          "default: %(default)s")
     run.set_defaults(handler=_run)
     from .scene import CLOUDS, ENCOUNTERS
     scene = commands.add_parser("scene", help="render an encounter with ground truth")

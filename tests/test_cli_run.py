@@ -105,6 +105,22 @@ def test_run_sim_and_golden_give_identical_results(frame_folder, tmp_path):
     assert any(r["detected"] for r in read_results(tmp_path / "sim.jsonl"))
 
 
+def test_run_gray_on_the_host_gives_the_device_s_results(frame_folder, tmp_path):
+    """Colour frames converted to gray by the host (sim) or by the device (golden): the same
+    results file."""
+    folder, _ = frame_folder
+    for path in folder.iterdir():
+        frame = cv2.imread(str(path))
+        frame[..., 0] //= 2                       # a tint, so that every channel counts
+        frame[..., 2] = 255 - frame[..., 2] // 3
+        cv2.imwrite(str(path), frame)
+    assert main(["run", str(folder), "--out", str(tmp_path / "bgr.jsonl")]) == 0
+    assert main(["run", str(folder), "--backend", "sim", "--pixels", "gray",
+                 "--out", str(tmp_path / "gray.jsonl")]) == 0
+    assert (tmp_path / "gray.jsonl").read_text() == (tmp_path / "bgr.jsonl").read_text()
+    assert any(r["detected"] for r in read_results(tmp_path / "gray.jsonl"))
+
+
 def test_run_on_a_scene_folder_adds_the_threat(tmp_path):
     from lanner.host.scene import Camera, write_scene
     scene = write_scene(tmp_path / "scene", "crossing", Camera(512, 256, 60.0), frames=30, fps=1.2)
