@@ -93,6 +93,10 @@ class _SerialBoard(Elaboratable):
     """The top behind the board's serial port, clocked by the board's oscillator."""
 
     BAUD = 1_000_000
+    # The line has no flow control: a full queue would drop bytes. It fills only while the top
+    # does a frame's ROI work, at most ~4.2 M clocks at the 85F's sizes (a 128 x 128 ROI, 255
+    # recall passes, the configuration's cap), when 17 kB arrive at 100 kB/s.
+    RX_DEPTH = 32768
 
     def __init__(self, build):
         self._build = build
@@ -102,7 +106,6 @@ class _SerialBoard(Elaboratable):
 
         from ..rtl.top import Top
         from ..rtl.uart import UartRx, UartTx
-        from ..rtl.usb import RX_DEPTH
 
         m = Module()
         divisor = round(platform.default_clk_frequency / self.BAUD)
@@ -111,7 +114,7 @@ class _SerialBoard(Elaboratable):
         m.submodules.tx_pin = tx_pin = io.Buffer("o", uart.tx)
         m.submodules.rx = rx = UartRx(divisor)
         m.submodules.tx = tx = UartTx(divisor)
-        m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=RX_DEPTH)
+        m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=self.RX_DEPTH)
         m.submodules.top = top = Top(**self._build)
         m.d.comb += [rx.rx.eq(rx_pin.i), tx_pin.o.eq(tx.tx)]
         wiring.connect(m, rx.o, queue.w_stream)
