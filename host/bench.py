@@ -21,12 +21,12 @@ WIDTH, HEIGHT = 2200, 1100      # the paper's FlightGear frames
 
 
 def _rate(step, frames, minimum_s):
-    """Frames per second of ``step`` over ``frames``, repeated for at least ``minimum_s``."""
+    """Frames per second of ``step`` over ``frames`` (in order, from the first again after the
+    last), for at least ``minimum_s`` and at least one frame."""
     done, started = 0, time.perf_counter()
     while True:
-        for frame in frames:
-            step(frame)
-            done += 1
+        step(frames[done % len(frames)])
+        done += 1
         elapsed = time.perf_counter() - started
         if elapsed >= minimum_s:
             return done / elapsed
