@@ -43,29 +43,27 @@ def synthetic_roi(rng, rows, cols):
 def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=True):
     """The cases through a RoiSegment, checked against golden. Not standalone (the top's), it
     takes the ROI thresholds' mask instead of the gray ROI and gives no moments."""
-    dut = RoiSegment(k=k, max_roi=MAX_ROI) if standalone else \
-        RoiSegment(max_roi=MAX_ROI, standalone=False)
+    pixels = sum(gray.size for gray, _ in cases)
+    markers = [b for _, mk in cases for b in frame_beats(mk.astype(int))]
+    outputs = {"silhouette": (pixel_layout(1), pixels), "status": (status_layout, len(cases))}
+    if standalone:
+        dut = RoiSegment(k=k, max_roi=MAX_ROI)
+        first = {"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)])}
+        outputs["moments"] = (moments_layout(MAX_ROI, MAX_ROI), len(cases))
+    else:
+        dut = RoiSegment(max_roi=MAX_ROI, standalone=False)
+        masks = [golden.adaptive_threshold(g, k, c, golden.Polarity.BOTH).astype(int)
+                 for g, _ in cases]
+        first = {"mask": (pixel_layout(1), [b for mask in masks for b in frame_beats(mask)])}
 
     def setup(ctx, dut):
         if standalone:
             ctx.set(dut.c, c)
         ctx.set(dut.max_passes, max_passes)
 
-    pixels = sum(gray.size for gray, _ in cases)
-    if standalone:
-        first = {"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)])}
-    else:
-        masks = [golden.adaptive_threshold(g, k, c, golden.Polarity.BOTH).astype(int)
-                 for g, _ in cases]
-        first = {"mask": (pixel_layout(1), [b for mask in masks for b in frame_beats(mask)])}
-    outputs = {"silhouette": (pixel_layout(1), pixels), "status": (status_layout, len(cases))}
-    if standalone:
-        outputs["moments"] = (moments_layout(MAX_ROI, MAX_ROI), len(cases))
     got = simulate_ports(
-        dut,
-        inputs={**first, "marker": (pixel_layout(1),
-                                    [b for _, mk in cases for b in frame_beats(mk.astype(int))])},
-        outputs=outputs, seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
+        dut, inputs={**first, "marker": (pixel_layout(1), markers)}, outputs=outputs,
+        seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
     results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
     check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results],
                   got["status"])

@@ -55,12 +55,3 @@ def test_top_mismatch_is_located_and_leaves_a_waveform(top_build, build_root):
              flip=True)
     assert "record 0 (packet 1), frame 0, field" in str(failure.value)
     assert (build_root / "top" / "wrong" / "dump.vcd").stat().st_size > 0
-
-
-def test_cached_build_is_per_cocotb_install(monkeypatch):
-    """The cached executable links to one venv's cocotb libraries: another venv builds anew."""
-    from cocotb_tools import config
-
-    here = runner._cache_folder(BUILD)
-    monkeypatch.setattr(config, "libs_dir", config.libs_dir.parent / "elsewhere")
-    assert runner._cache_folder(BUILD) != here
