@@ -6,6 +6,36 @@ from pathlib import Path
 from importlib.metadata import version
 
 
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, not {text!r}")
+    return value
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, not {text!r}")
+    return value
+
+
+def _field_of_view(text):
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0 < value < 180:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 180 degrees, not {text!r}")
+    return value
+
+
 def _demo(args):
     from .demo import DemoError, run_demo
 
@@ -134,6 +164,12 @@ def _scene(args):
 def _eval(args):
     from .evaluate import evaluate_aot, evaluate_halmstad, evaluate_rendered, targets, write_report
 
+    if args.real and not ((args.real / "halmstad" / "dev" / "clips").is_dir()
+                          or (args.real / "aot").is_dir()):
+        print(f"lanner eval: error: {args.real}: holds neither halmstad/dev/clips/ nor aot/",
+              file=sys.stderr)
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)        # before minutes of work, not after
     rendered, frames = evaluate_rendered(args.suite, args.seed)
     report = {"rendered": rendered}
     real = args.real or _shared_data()
@@ -199,7 +235,7 @@ def _resources(args):
                 return 0
             for label, (make, name) in kernel_table(args.max_width, args.max_roi).items():
                 print(json.dumps({"kernel": label, **synthesize(make(), name, work)}), flush=True)
-        except RuntimeError as error:
+        except (RuntimeError, ValueError) as error:
             print(f"lanner resources: error: {error}", file=sys.stderr)
             return 1
     return 0
@@ -256,10 +292,10 @@ def main(argv=None):
                      help="where the pipeline runs (default: %(default)s)")
     run.add_argument("--out", type=Path, default=Path("results.jsonl"),
                      help="results, one JSON object per frame (default: %(default)s)")
-    run.add_argument("--hfov", type=float,
+    run.add_argument("--hfov", type=_field_of_view,
                      help="horizontal field of view, degrees (adds bearing, range and collision "
                           "risk; a scene folder brings its own)")
-    run.add_argument("--fps", type=float, help="frame rate of a frame folder")
+    run.add_argument("--fps", type=_positive_float, help="frame rate of a frame folder")
     run.add_argument("--filter", choices=["ukf", "ekf"], default="ukf",
                      help="relative-state estimator for range and risk (default: %(default)s)")
     run.add_argument("--video", type=Path,
@@ -274,11 +310,11 @@ def main(argv=None):
     scene = commands.add_parser("scene", help="render an encounter with ground truth")
     scene.add_argument("--encounter", choices=sorted(ENCOUNTERS), default="head-on")
     scene.add_argument("--clouds", choices=CLOUDS, default="clear")
-    scene.add_argument("--frames", type=int, default=60)
-    scene.add_argument("--fps", type=float, default=10.0)
-    scene.add_argument("--width", type=int, default=1024)
-    scene.add_argument("--height", type=int, default=512)
-    scene.add_argument("--hfov", type=float, default=60.0, help="degrees (default: %(default)s)")
+    scene.add_argument("--frames", type=_positive_int, default=60)
+    scene.add_argument("--fps", type=_positive_float, default=10.0)
+    scene.add_argument("--width", type=_positive_int, default=1024)
+    scene.add_argument("--height", type=_positive_int, default=512)
+    scene.add_argument("--hfov", type=_field_of_view, default=60.0, help="degrees (default: %(default)s)")
     scene.add_argument("--mount", choices=["ned", "body"], default="ned")
     scene.add_argument("--seed", type=int, default=0)
     scene.add_argument("--out", type=Path, default=Path("lanner-out/scene"))
@@ -293,14 +329,14 @@ def main(argv=None):
     evaluate.set_defaults(handler=_eval)
     bench = commands.add_parser("bench", help="speed of each backend on 2200x1100 frames")
     bench.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    bench.add_argument("--seconds", type=float, default=3.0,
+    bench.add_argument("--seconds", type=_positive_float, default=3.0,
                        help="least time per figure (default: %(default)s)")
     bench.set_defaults(handler=_bench)
     from ..bitstream.boards import TARGETS
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
-    resources.add_argument("--max-width", type=int, default=2304, help="frame width (default: %(default)s)")
-    resources.add_argument("--max-roi", type=int, default=128, help="ROI side (default: %(default)s)")
+    resources.add_argument("--max-width", type=_positive_int, default=2304, help="frame width (default: %(default)s)")
+    resources.add_argument("--max-roi", type=_positive_int, default=128, help="ROI side (default: %(default)s)")
     resources.add_argument("--board", choices=sorted(TARGETS),
                            help="instead: the top at this board's sizes, block by block "
                                 "(LUT4 includes two per carry cell)")
@@ -321,6 +357,14 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("lanner: interrupted", file=sys.stderr)
         return 130
+    except OSError as error:
+        # An output path that cannot be written (a file where a folder should be, no permission,
+        # a full disk): the user's to fix, so one line, not a traceback.
+        where = f"{error.filename}: " if error.filename else ""
+        why = "a file is where a folder should be" \
+            if isinstance(error, (FileExistsError, NotADirectoryError)) else error.strerror or error
+        print(f"lanner {args.command}: error: {where}{why}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

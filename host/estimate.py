@@ -41,6 +41,8 @@ class Scenario:
             self.camera = CameraModel(camera["width"], camera["height"], camera["hfov"],
                                       camera.get("mount", "ned"))
             self.fps = float(meta["fps"])
+            if not self.fps > 0:
+                raise ValueError(f"fps must be positive, not {meta['fps']!r}")
         except OSError as error:
             raise InputError(f"{self.folder / 'scene.json'}: cannot read ({error.strerror})") from None
         except (ValueError, KeyError, TypeError) as error:

@@ -44,6 +44,16 @@ class Camera:
     hfov: float = 60.0
     mount: str = "ned"          # "ned" (fixed, looking north) or "body"
 
+    def __post_init__(self):
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, not {value!r}")
+        if not 0 < self.hfov < 180:
+            raise ValueError(f"hfov must be between 0 and 180 degrees, not {self.hfov!r}")
+        if self.mount not in ("ned", "body"):
+            raise ValueError(f"mount must be ned or body, not {self.mount!r}")
+
     @property
     def focal(self):
         """Focal length in pixels."""
@@ -227,6 +237,10 @@ def write_scene(out_dir, encounter_name="head-on", camera=Camera(), frames=60, f
     """Render an encounter into ``out_dir``: frames/NNNNN.png, truth.jsonl, scene.json."""
     if encounter_name not in ENCOUNTERS:
         raise ValueError(f"encounter must be one of {', '.join(ENCOUNTERS)}, not {encounter_name!r}")
+    if not isinstance(frames, int) or frames < 1:
+        raise ValueError(f"frames must be a positive integer, not {frames!r}")
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, not {fps!r}")
     out_dir = Path(out_dir)
     (out_dir / "frames").mkdir(parents=True, exist_ok=True)
     encounter = ENCOUNTERS[encounter_name]

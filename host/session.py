@@ -19,6 +19,18 @@ class ProtocolError(Exception):
     """The device rejected a packet, or its records cannot be trusted."""
 
 
+def _explain(code, detail):
+    """An error record in words."""
+    try:
+        name = Error(code).name.lower()
+    except ValueError:
+        return f"unknown error {code} (detail {detail})"
+    if code == Error.OVERSIZE:
+        return (f"{name}: a {detail >> 16}x{detail & 0xFFFF} frame is empty or larger than this "
+                f"device's build takes")
+    return f"{name} (detail {detail})"
+
+
 class Session:
     """Frames to records through a transport.
 
@@ -73,8 +85,7 @@ class Session:
             if kind == RecordType.ERROR:
                 code, detail = ERROR_PAYLOAD.unpack(payload)
                 if got == seq:
-                    raise ProtocolError(f"device rejected packet {seq}: {Error(code).name.lower()}"
-                                        f" (detail {detail})")
+                    raise ProtocolError(f"device rejected packet {seq}: {_explain(code, detail)}")
                 self.skipped_errors.append((Error(code), got, detail))
                 continue
             if got != seq or kind != expected:

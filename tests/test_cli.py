@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import cv2
+import numpy as np
 import pytest
 
 from lanner.host.cli import main
@@ -34,6 +36,47 @@ def test_unknown_command_is_a_one_line_error():
                             capture_output=True, text=True)
     assert result.returncode == 2
     assert "invalid choice: 'fly'" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "x.png", "--hfov", "0"], "argument --hfov: must be between 0 and 180 degrees, not '0'"),
+    (["run", "x.png", "--fps", "-3"], "argument --fps: must be a positive number, not '-3'"),
+    (["scene", "--frames", "0"], "argument --frames: must be a positive integer, not '0'"),
+    (["scene", "--width", "3x"], "argument --width: must be a positive integer, not '3x'"),
+    (["bench", "--seconds", "nan"], "argument --seconds: must be a positive number, not 'nan'"),
+    (["resources", "--max-roi", "-1"], "argument --max-roi: must be a positive integer, not '-1'"),
+])
+def test_numbers_out_of_range_are_usage_errors(args, message, capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(args)
+    assert exit.value.code == 2
+    assert capsys.readouterr().err.splitlines()[-1] == f"lanner {args[0]}: error: {message}"
+
+
+@pytest.mark.parametrize("command", [
+    ["scene", "--frames", "1", "--width", "64", "--height", "32"],
+    ["demo"],
+    ["eval"],
+    ["run", "IMAGE"],
+])
+def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path, capsys, command):
+    """A file where the output folder should be: one line before any work, exit 1."""
+    in_the_way = tmp_path / "taken"
+    in_the_way.write_text("")
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), np.zeros((16, 16), np.uint8))
+    command = [str(image) if part == "IMAGE" else part for part in command]
+    out = in_the_way / "results.jsonl" if command[0] == "run" else in_the_way
+    assert main([*command, "--out", str(out)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1].startswith(f"lanner {command[0]}: error: ") and \
+        err[-1].endswith(": a file is where a folder should be")
+
+
+def test_eval_names_a_real_data_folder_it_cannot_use(tmp_path, capsys):
+    assert main(["eval", "--real", str(tmp_path), "--out", str(tmp_path / "eval")]) == 2
+    assert capsys.readouterr().err == \
+        f"lanner eval: error: {tmp_path}: holds neither halmstad/dev/clips/ nor aot/\n"
 
 
 def test_bench_prints_one_json_object(capsys):

@@ -87,6 +87,13 @@ def test_run_errors_are_one_line(tmp_path, make, message):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+def test_run_names_the_size_of_a_frame_the_device_rejects(tmp_path):
+    cv2.imwrite(str(tmp_path / "wide.png"), np.zeros((10, 5000), np.uint8))
+    result = lanner("run", tmp_path / "wide.png", "--out", tmp_path / "r.jsonl")
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert "oversize: a 5000x10 frame is empty or larger than" in result.stderr
+
+
 def test_run_rejects_a_folder_of_mixed_sizes(tmp_path):
     folder = tmp_path / "mixed"
     folder.mkdir()
@@ -148,6 +155,8 @@ def test_run_without_hfov_says_there_is_no_threat(tmp_path, capsys):
     ("{", '{"own_acceleration_ned": [0, 0, 0]}\n', "not a scene description"),
     ('{"camera": {"width": 64, "height": 32, "hfov": 60}, "fps": 5}', "{oops\n",
      "line 1 is not own-ship data"),
+    ('{"camera": {"width": 64, "height": 32, "hfov": 60}, "fps": 0}', "{}\n",
+     "not a scene description (fps must be positive, not 0)"),
 ])
 def test_run_rejects_a_broken_scene_folder(tmp_path, scene_json, truth, message):
     (tmp_path / "frames").mkdir()

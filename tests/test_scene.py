@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lanner.host.cli import main
-from lanner.host.scene import ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
+from lanner.host.scene import ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence, write_scene
 
 
 def still(distance, camera=Camera(), **kwargs):
@@ -77,3 +77,24 @@ def test_scene_command_writes_frames_and_truth(tmp_path):
     truth = [json.loads(line) for line in (out / "truth.jsonl").read_text().splitlines()]
     assert [t["frame"] for t in truth] == [0, 1, 2]
     assert json.loads((out / "scene.json").read_text())["encounter"]["name"] == "crossing"
+
+
+@pytest.mark.parametrize("camera, message", [
+    (dict(width=0), "width must be a positive integer, not 0"),
+    (dict(height=2.5), "height must be a positive integer, not 2.5"),
+    (dict(hfov=180), "hfov must be between 0 and 180 degrees, not 180"),
+    (dict(mount="wing"), "mount must be ned or body, not 'wing'"),
+])
+def test_camera_rejects_what_it_cannot_be(camera, message):
+    with pytest.raises(ValueError, match=message):
+        Camera(**camera)
+
+
+@pytest.mark.parametrize("frames, fps, message", [
+    (0, 10.0, "frames must be a positive integer, not 0"),
+    (3, 0.0, "fps must be positive, not 0.0"),
+])
+def test_write_scene_rejects_an_empty_or_timeless_scene(tmp_path, frames, fps, message):
+    with pytest.raises(ValueError, match=message):
+        write_scene(tmp_path, "head-on", Camera(64, 32), frames, fps)
+    assert not any(tmp_path.iterdir()), "nothing written"
