@@ -114,7 +114,8 @@ def _run(args):
                 _progress(count, source.count)
     except (InputError, ProtocolError, TransportError) as error:
         _progress_end()
-        print(f"lanner run: error: {error}", file=sys.stderr)
+        kept = f"; the {count} frames before it are in {args.out}" if count else ""
+        print(f"lanner run: error: {error}{kept}", file=sys.stderr)
         return 1
     finally:
         transport.close()

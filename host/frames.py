@@ -47,7 +47,9 @@ def _read_image(path):
     return image
 
 
-def _video_frames(path, capture):
+def _video_frames(path, capture, count):
+    """The frames of a video; an error where one cannot be decoded before the end the container
+    announces (a corrupt or cut file), rather than a silently shorter run."""
     try:
         n = 0
         while True:
@@ -58,6 +60,9 @@ def _video_frames(path, capture):
             yield frame
         if n == 0:
             raise InputError(f"{path}: the video has no readable frame")
+        if count and n < count:
+            raise InputError(f"{path}: frame {n} cannot be decoded, the file is corrupt or cut "
+                             f"short ({n} of its {count} frames read)")
     finally:
         capture.release()
 
@@ -94,4 +99,4 @@ def open_frames(path, fps=None):
         raise InputError(f"{path}: not a readable video or image")
     count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
     video_fps = capture.get(cv2.CAP_PROP_FPS) or None
-    return FrameSource(path, count, video_fps or fps, _video_frames(path, capture))
+    return FrameSource(path, count, video_fps or fps, _video_frames(path, capture, count))

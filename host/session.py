@@ -103,8 +103,17 @@ class Session:
     def run(self, frames, horizons=None):
         """Yield the :class:`~lanner.golden.system.Record` of each frame, in order."""
         horizons = iter(horizons) if horizons is not None else None
-        waiting = []
-        for frame in frames:
+        frames, waiting = iter(frames), []
+        while True:
+            try:
+                frame = next(frames)
+            except StopIteration:
+                break
+            except Exception:
+                # The source failed (e.g. a corrupt video): the frames sent are still answered.
+                for seq in waiting:
+                    yield decode_record(self._await(seq, RecordType.RESULT))
+                raise
             horizon = next(horizons) if horizons is not None else None
             waiting.append(self._send(lambda seq: frame_packet(frame, seq, horizon)))
             if len(waiting) >= self.in_flight:

@@ -1,6 +1,7 @@
 """``lanner run`` on frame folders, images and videos, and its one-line errors."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -51,13 +52,17 @@ def test_run_on_one_image(frame_folder, tmp_path):
     assert len(read_results(out)) == 1
 
 
-def test_run_on_a_video(tmp_path):
-    frames, _ = moving_target(frames=10)
-    video = tmp_path / "clip.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 25, frames[0].shape[::-1])
+def write_video(path, frames):
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, frames[0].shape[::-1])
     for frame in frames:
         writer.write(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
     writer.release()
+
+
+def test_run_on_a_video(tmp_path):
+    frames, _ = moving_target(frames=10)
+    video = tmp_path / "clip.avi"
+    write_video(video, frames)
     out, annotated = tmp_path / "video.jsonl", tmp_path / "annotated.mp4"
     assert main(["run", str(video), "--out", str(out), "--video", str(annotated)]) == 0
     results = read_results(out)
@@ -72,6 +77,21 @@ def test_run_on_a_video(tmp_path):
     x, y = int(round(last["x"])), int(round(last["y"]))
     green = written[-1][y - 4:y + 5, x - 4:x + 5]
     assert ((green[..., 1] > 150) & (green[..., 2] < 100)).any()
+
+
+def test_run_on_a_cut_video_fails_and_keeps_the_frames_before(tmp_path):
+    """The container announces 10 frames, the file ends after a few: an error, not a silently
+    shorter results file, and every frame read has its result."""
+    video = tmp_path / "cut.avi"
+    write_video(video, moving_target(frames=10)[0])
+    video.write_bytes(video.read_bytes()[:video.stat().st_size * 3 // 4])
+    result = lanner("run", video, "--out", tmp_path / "r.jsonl")
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    error = result.stderr.strip().splitlines()[-1]
+    match = re.search(r"frame (\d+) cannot be decoded, the file is corrupt or cut short "
+                      r"\(\1 of its 10 frames read\); the \1 frames before it are in ", error)
+    assert match, error
+    assert [r["frame"] for r in read_results(tmp_path / "r.jsonl")] == list(range(int(match[1])))
 
 
 @pytest.mark.parametrize("make, message", [
