@@ -6,34 +6,22 @@ from pathlib import Path
 from importlib.metadata import version
 
 
-def _positive_int(text):
-    try:
-        value = int(text)
-    except ValueError:
-        value = None
-    if value is None or value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, not {text!r}")
-    return value
+def _number(convert, accept, what):
+    """An argparse type: the text converted, when ``accept`` takes it; else ``what`` it must be."""
+    def parse(text):
+        try:
+            value = convert(text)
+        except ValueError:
+            value = None
+        if value is None or not accept(value):
+            raise argparse.ArgumentTypeError(f"must be {what}, not {text!r}")
+        return value
+    return parse
 
 
-def _positive_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        value = None
-    if value is None or not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {text!r}")
-    return value
-
-
-def _field_of_view(text):
-    try:
-        value = float(text)
-    except ValueError:
-        value = None
-    if value is None or not 0 < value < 180:
-        raise argparse.ArgumentTypeError(f"must be between 0 and 180 degrees, not {text!r}")
-    return value
+_positive_int = _number(int, lambda value: value >= 1, "a positive integer")
+_positive_float = _number(float, lambda value: 0 < value < float("inf"), "a positive number")
+_field_of_view = _number(float, lambda value: 0 < value < 180, "between 0 and 180 degrees")
 
 
 def _demo(args):
