@@ -102,7 +102,8 @@ def _run(args):
                 _progress(count, source.count)
     except (InputError, ProtocolError, TransportError) as error:
         _progress_end()
-        kept = f"; the {count} frames before it are in {args.out}" if count else ""
+        kept = (f"; the {count} frame{'s' * (count > 1)} before it "
+                f"{'are' if count > 1 else 'is'} in {args.out}") if count else ""
         print(f"lanner run: error: {error}{kept}", file=sys.stderr)
         return 1
     finally:
