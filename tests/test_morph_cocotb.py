@@ -23,10 +23,20 @@ def _config(operation, **extra):
             "real_frame": str(demo_frame_path()), **extra}
 
 
-@pytest.mark.parametrize("testcase", ["random_frames", "malformed", "real_frame"])
+@pytest.mark.parametrize("testcase", ["random_frames", "malformed"])
 def test_morph_cocotb(morph_build, testcase, build_root):
     name, operation, build = morph_build
     runner.run(build, MODULE, testcase, _config(operation), build_root / name / testcase)
+
+
+# A minute or more each: by default the real frame goes through closing only, whose two stages
+# are the dilate and erode kernels; each of those alone on it with -m slow.
+@pytest.mark.parametrize("morph_build", [pytest.param("dilate", marks=pytest.mark.slow),
+                                         pytest.param("erode", marks=pytest.mark.slow),
+                                         "close"], indirect=True)
+def test_morph_cocotb_real_frame(morph_build, build_root):
+    name, operation, build = morph_build
+    runner.run(build, MODULE, "real_frame", _config(operation), build_root / name / "real_frame")
 
 
 def test_morph_cocotb_wrong_expectation_fails(morph_build, build_root):
