@@ -2,7 +2,7 @@
 
 import pytest
 
-from lanner.host.data import demo_frame_path
+from lanner.host.data import DEMO_BAND, demo_frame_path
 from lanner.rtl.centroid import Centroid
 from lanner.sim import runner
 
@@ -18,7 +18,7 @@ def centroid_build(build_root):
 
 def _config(**extra):
     return {"max_width": 4096, "max_height": 4096, "seeds": [1, 2, 3], "shapes": SHAPES,
-            "real_frame": str(demo_frame_path()), **extra}
+            "real_frame": str(demo_frame_path()), "real_rows": DEMO_BAND, **extra}
 
 
 @pytest.mark.parametrize("testcase", ["random_frames", "malformed", "real_frame"])

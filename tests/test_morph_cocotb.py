@@ -2,7 +2,7 @@
 
 import pytest
 
-from lanner.host.data import demo_frame_path
+from lanner.host.data import DEMO_BAND, demo_frame_path
 from lanner.rtl.morph import OPERATIONS, Morph
 from lanner.sim import runner
 
@@ -20,23 +20,13 @@ def morph_build(request, build_root):
 
 def _config(operation, **extra):
     return {"operation": operation, "max_width": 640, "seeds": SEEDS, "shapes": SHAPES,
-            "real_frame": str(demo_frame_path()), **extra}
+            "real_frame": str(demo_frame_path()), "real_rows": DEMO_BAND, **extra}
 
 
-@pytest.mark.parametrize("testcase", ["random_frames", "malformed"])
+@pytest.mark.parametrize("testcase", ["random_frames", "malformed", "real_frame"])
 def test_morph_cocotb(morph_build, testcase, build_root):
     name, operation, build = morph_build
     runner.run(build, MODULE, testcase, _config(operation), build_root / name / testcase)
-
-
-# A minute or more each: by default the real frame goes through closing only, whose two stages
-# are the dilate and erode kernels; each of those alone on it with -m slow.
-@pytest.mark.parametrize("morph_build", [pytest.param("dilate", marks=pytest.mark.slow),
-                                         pytest.param("erode", marks=pytest.mark.slow),
-                                         "close"], indirect=True)
-def test_morph_cocotb_real_frame(morph_build, build_root):
-    name, operation, build = morph_build
-    runner.run(build, MODULE, "real_frame", _config(operation), build_root / name / "real_frame")
 
 
 def test_morph_cocotb_wrong_expectation_fails(morph_build, build_root):

@@ -2,7 +2,7 @@
 
 import pytest
 
-from lanner.host.data import demo_frame_path
+from lanner.host.data import DEMO_BAND, demo_frame_path
 from lanner.rtl.roi import RoiCapture
 from lanner.sim import runner
 
@@ -20,7 +20,7 @@ def roi_build(request, build_root):
 
 def _config(bits, **extra):
     return {"bits": bits, "max_roi": 128, "max_width": 2304, "max_height": 2048,
-            "seeds": [1, 2, 3], "real_frame": str(demo_frame_path()), **extra}
+            "seeds": [1, 2, 3], "real_frame": str(demo_frame_path()), "real_rows": DEMO_BAND, **extra}
 
 
 @pytest.mark.parametrize("testcase", ["random_frames", "malformed", "real_frame"])

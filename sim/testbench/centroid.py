@@ -11,7 +11,7 @@ from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.sim.cocotb_stream import config
 from lanner.sim.frames import pack
 
-from .kernel import KernelTB, binary_frame, deliberately_wrong
+from .kernel import KernelTB, binary_frame, deliberately_wrong, read_real_frame
 
 
 def make_tb(dut):
@@ -44,15 +44,14 @@ async def random_frames(dut):
 
 @cocotb.test()
 async def real_frame(dut):
-    """The thresholded real 640×512 frame, whole and gated around the aircraft."""
-    import cv2
+    """The thresholded real frame (whole lines), ungated and gated around the aircraft."""
     tb = make_tb(dut)
-    image = cv2.imread(tb.cfg["real_frame"], cv2.IMREAD_GRAYSCALE)
+    image, top = read_real_frame(tb.cfg)
     binary = golden.adaptive_threshold(image, 7, 20, golden.Polarity.BOTH).astype(np.uint8)
     tb.seed(3)   # input mostly flowing: a record kernel is paced by its input
     await tb.reset()
     await tb.run([binary], gate=None)
-    await tb.run([binary], gate=(400, 330, 70, 45))
+    await tb.run([binary], gate=(400, 330 - top, 70, 45))
 
 
 @cocotb.test()

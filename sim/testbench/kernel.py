@@ -170,6 +170,17 @@ class KernelTB(PortsTB):
                 raise FrameMismatch(f"good frame after {name}: {mismatch}") from None
 
 
+def read_real_frame(cfg):
+    """The gray real frame ``cfg["real_frame"]`` and the first row kept: all of it, or the rows
+    ``cfg["real_rows"]`` (start, stop) when the configuration gives them."""
+    import cv2
+    image = cv2.imread(cfg["real_frame"], cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise FileNotFoundError(f"cannot read {cfg['real_frame']}")
+    top, bottom = cfg.get("real_rows", (0, len(image)))
+    return image[top:bottom], top
+
+
 def binary_frame(rng, rows, cols, density=0.5):
     """A random binary frame (ints), for the binary kernels' testbenches."""
     return (rng.random((rows, cols)) < density).astype(np.uint8)

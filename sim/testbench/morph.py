@@ -9,7 +9,7 @@ import numpy as np
 from lanner import golden
 from lanner.sim.cocotb_stream import config
 
-from .kernel import KernelTB, binary_frame, deliberately_wrong
+from .kernel import KernelTB, binary_frame, deliberately_wrong, read_real_frame
 
 
 def make_tb(dut):
@@ -35,10 +35,9 @@ async def random_frames(dut):
 
 @cocotb.test()
 async def real_frame(dut):
-    """The thresholded real 640×512 frame (clouds, ground clutter and the aircraft)."""
-    import cv2
+    """The thresholded real frame (clouds, ground clutter and the aircraft; whole lines)."""
     tb = make_tb(dut)
-    image = cv2.imread(tb.cfg["real_frame"], cv2.IMREAD_GRAYSCALE)
+    image, _ = read_real_frame(tb.cfg)
     binary = golden.adaptive_threshold(image, 7, 10, golden.Polarity.BOTH).astype(np.uint8)
     tb.seed(tb.cfg["seeds"][0])
     await tb.reset()

@@ -14,7 +14,7 @@ from lanner.rtl.stream import pixel_layout
 from lanner.sim.cocotb_stream import config, reset
 from lanner.sim.frames import check_beats, check_records, frame_beats, pack
 
-from .kernel import PortsTB, malformed_sequences
+from .kernel import PortsTB, malformed_sequences, read_real_frame
 
 WINDOWS = [(3, 2, 5, 4), (-3, -2, 6, 5), (10, 8, 300, 300), (0, 0, 400, 400), (500, 500, 4, 4),
            (-10, 3, 5, 5), (2, 1, 1, 1), (0, 0, 0, 3)]
@@ -66,15 +66,16 @@ async def random_frames(dut):
 
 @cocotb.test()
 async def real_frame(dut):
-    """The ROI around the aircraft of the real 640×512 frame (larger than the maximum ROI)."""
-    import cv2
+    """The ROI around the aircraft of the real frame (whole lines; the ROI larger than the
+    maximum ROI)."""
     tb = TB(dut)
     tb.seed(3)
     await reset(dut)
-    image = cv2.imread(tb.cfg["real_frame"], cv2.IMREAD_GRAYSCALE).astype(int)
+    image, top = read_real_frame(tb.cfg)
+    image = image.astype(int)
     if tb.bits == 1:
         image = (image < 120).astype(int)
-    await tb.run([image], [(372, 308, 160, 90)])
+    await tb.run([image], [(372, 308 - top, 160, 90)])
 
 
 @cocotb.test()

@@ -11,7 +11,7 @@ from lanner.golden import Polarity, adaptive_threshold
 from lanner.sim.cocotb_stream import config
 from lanner.sim.frames import frame_beats
 
-from .kernel import KernelTB, deliberately_wrong
+from .kernel import KernelTB, deliberately_wrong, read_real_frame
 
 
 def make_tb(dut):
@@ -62,10 +62,8 @@ async def random_frames(dut):
 @cocotb.test()
 async def real_frame(dut):
     """A real 640×512 sky frame with an aircraft, both polarities, under backpressure."""
-    import cv2
     tb = make_tb(dut)
-    image = cv2.imread(tb.cfg["real_frame"], cv2.IMREAD_GRAYSCALE)
-    assert image is not None, f"cannot read {tb.cfg['real_frame']}"
+    image, _ = read_real_frame(tb.cfg)
     tb.seed(tb.cfg["seeds"][0])
     await tb.reset()
     await tb.run([image], c=10, polarity=Polarity.BOTH)
