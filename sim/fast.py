@@ -24,7 +24,7 @@ from amaranth.lib.wiring import In, Out
 
 from ..golden.roi import MAX_ROI
 from ..golden.top import MAX_HEIGHT, MAX_WIDTH
-from .toolchain import tool_environ, verilator_root
+from .toolchain import cache_root, tool_environ, verilator_root
 
 __all__ = ["FastModel", "ModelError", "build_library", "is_built", "first_difference"]
 
@@ -172,8 +172,7 @@ class ModelError(RuntimeError):
 
 
 def _cache_root():
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "lanner" / "fast"
+    return cache_root() / "fast"
 
 
 def _run(command, cwd, log):

@@ -12,7 +12,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from .export import export_verilog
-from .toolchain import tool_environ, use_project_tools
+from .toolchain import cache_root, tool_environ, use_project_tools
 
 __all__ = ["VerilatorBuild", "SimulationFailed", "build", "cached_build", "run", "lint"]
 
@@ -73,10 +73,10 @@ def _cache_folder(params):
     import cocotb
     from cocotb_tools import config
 
-    from .fast import _cache_root, _digest
+    from .fast import _digest
 
     key = _digest({**params, "cocotb": (cocotb.__version__, str(Path(config.libs_dir).resolve()))})
-    return (_cache_root().parent / "cocotb" / key).resolve()
+    return (cache_root() / "cocotb" / key).resolve()
 
 
 def _failures(results_xml):
