@@ -40,7 +40,10 @@ def _run(args):
     import itertools
     import json
 
+    import cv2
+
     from ..golden.gray import gray as golden_gray
+    from ..golden.protocol import Error
     from ..golden.sarse import CameraModel
     from .annotate import VideoAnnotator
     from .estimate import LEVEL, ThreatEstimator, find_scenario
@@ -74,11 +77,17 @@ def _run(args):
 
         def frames():
             for frame in source:
+                if args.downscale > 1:
+                    height, width = frame.shape[:2]
+                    size = (max(1, width // args.downscale), max(1, height // args.downscale))
+                    frame = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
                 sent.append(frame)
                 # Gray here is the golden twin of the device's conversion: the same records.
                 yield golden_gray(frame) if args.pixels == "gray" and frame.ndim == 3 else frame
 
-        horizons = itertools.chain((own["horizon"] for own in ownship), itertools.repeat(None))
+        horizons = itertools.chain(
+            (None if own["horizon"] is None else own["horizon"] // args.downscale
+             for own in ownship), itertools.repeat(None))
 
         session, threat = Session(transport), None
         session.configure()
@@ -104,7 +113,9 @@ def _run(args):
         _progress_end()
         kept = (f"; the {count} frame{'s' * (count > 1)} before it "
                 f"{'are' if count > 1 else 'is'} in {args.out}") if count else ""
-        print(f"lanner run: error: {error}{kept}", file=sys.stderr)
+        hint = " (--downscale shrinks frames to fit)" \
+            if getattr(error, "rejected", None) is Error.OVERSIZE else ""
+        print(f"lanner run: error: {error}{hint}{kept}", file=sys.stderr)
         return 1
     finally:
         transport.close()
@@ -295,6 +306,11 @@ def main(argv=None):
                           "(converted here exactly as the device would: the same results from a "
                           "third of the bytes, and the sim backend three times faster); "
                           "default: %(default)s")
+    run.add_argument("--downscale", type=_positive_int, default=1, metavar="N",
+                     help="shrink each frame N times in width and height (OpenCV's area average) "
+                          "before it is sent, for frames larger than the device's build, e.g. "
+                          "2448x2048 with N=2; positions, sizes and the video are then those of "
+                          "the shrunk frame (default: %(default)s)")
     run.set_defaults(handler=_run)
     from .scene import CLOUDS, ENCOUNTERS
     scene = commands.add_parser("scene", help="render an encounter with ground truth")

@@ -16,7 +16,17 @@ __all__ = ["Session", "ProtocolError"]
 
 
 class ProtocolError(Exception):
-    """The device rejected a packet, or its records cannot be trusted."""
+    """The device rejected a packet, or its records cannot be trusted.
+
+    Members
+    -------
+    rejected : Error or None
+        Why the device rejected the packet, when it did.
+    """
+
+    def __init__(self, message, rejected=None):
+        super().__init__(message)
+        self.rejected = rejected
 
 
 def _explain(code, detail):
@@ -85,7 +95,12 @@ class Session:
             if kind == RecordType.ERROR:
                 code, detail = ERROR_PAYLOAD.unpack(payload)
                 if got == seq:
-                    raise ProtocolError(f"device rejected packet {seq}: {_explain(code, detail)}")
+                    try:
+                        rejected = Error(code)
+                    except ValueError:
+                        rejected = None
+                    raise ProtocolError(f"device rejected packet {seq}: {_explain(code, detail)}",
+                                        rejected)
                 self.skipped_errors.append((Error(code), got, detail))
                 continue
             if got != seq or kind != expected:

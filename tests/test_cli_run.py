@@ -187,3 +187,22 @@ def test_run_rejects_a_broken_scene_folder(tmp_path, scene_json, truth, message)
                              "--out", str(tmp_path / "r.jsonl")], capture_output=True, text=True)
     assert result.returncode == 1 and message in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+
+
+def test_run_downscale_fits_a_frame_too_large_for_the_device(tmp_path):
+    """A frame wider than the build is rejected with a hint; shrunk 3 times it runs, with the
+    results of the frame shrunk beforehand: the blob where the shrunk frame has it."""
+    frame = np.full((1200, 4800), 180, np.uint8)
+    cv2.rectangle(frame, (2400, 600), (2423, 605), 40, -1)      # a 24x6 px dark "aircraft"
+    cv2.imwrite(str(tmp_path / "big.png"), frame)
+    refused = lanner("run", tmp_path / "big.png", "--out", tmp_path / "r.jsonl")
+    assert refused.returncode == 1
+    assert "4800x1200 frame" in refused.stderr and "--downscale" in refused.stderr
+    small = cv2.resize(frame, (1600, 400), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(tmp_path / "small.png"), small)
+    assert main(["run", str(tmp_path / "big.png"), "--downscale", "3",
+                 "--out", str(tmp_path / "big.jsonl")]) == 0
+    assert main(["run", str(tmp_path / "small.png"), "--out", str(tmp_path / "small.jsonl")]) == 0
+    assert (tmp_path / "big.jsonl").read_text() == (tmp_path / "small.jsonl").read_text()
+    blob = read_results(tmp_path / "big.jsonl")[0]["blob"]
+    assert (blob["xmin"], blob["xmax"], blob["ymin"], blob["ymax"]) == (800, 807, 200, 201)
