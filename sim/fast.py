@@ -7,13 +7,15 @@ cycle, takes every record byte, and returns once the bytes are all taken and the
 for more (nothing more can happen without input).
 
 The library is built once per gateware version and build parameters, into a cache folder
-(``~/.cache/lanner/fast/`` or ``$XDG_CACHE_HOME``), under a lock so parallel callers share it.
+(``~/.cache/lanner/fast/`` or ``$XDG_CACHE_HOME``), under a lock so parallel callers share it;
+only the library, its Verilog and the build logs are kept there.
 """
 
 import ctypes
 import fcntl
 import hashlib
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -234,6 +236,9 @@ def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, m
               "harness.cpp", f"obj/libV{NAME}.a", "obj/libverilated.a", "-pthread",
               "-o", str(partial)], folder, folder / "link.log")
         partial.rename(library)
+        # The library holds all it needs; Verilator's objects and precompiled headers (~150 MB)
+        # would stay in the cache for every gateware version ever built.
+        shutil.rmtree(folder / "obj")
     return library
 
 

@@ -63,7 +63,13 @@ def cached_build(make, name, params):
         fcntl.flock(lock, fcntl.LOCK_EX)
         if (build_dir / name).is_file():
             return VerilatorBuild(name, build_dir / f"{name}.v", build_dir)
-        return build(make(**params), name, build_dir)
+        made = build(make(**params), name, build_dir)
+        # Runs need only the executable; the precompiled headers and objects (~180 MB of a
+        # top's build) would stay in the cache for every gateware version ever built.
+        for scratch in build_dir.iterdir():
+            if scratch.suffix in (".gch", ".o", ".a"):
+                scratch.unlink()
+        return made
 
 
 def _cache_folder(params):

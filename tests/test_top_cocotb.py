@@ -36,6 +36,12 @@ def _run(top_build, build_root, name, data, flip=False):
     return run_dir
 
 
+def test_cached_build_keeps_the_executable_not_the_objects(top_build):
+    """A cached build stays for every gateware version built; its scratch must not."""
+    kept = {path.suffix for path in top_build.build_dir.iterdir()}
+    assert (top_build.build_dir / "top").is_file() and not kept & {".gch", ".o", ".a"}
+
+
 def test_top_tracks_under_backpressure(top_build, build_root):
     frames, _ = moving_target(frames=8, shape=(30, 48), start=(10.0, 12.0), speed=(2.0, 1.0))
     data = config_packet(Config(k_g=9, k_r=7), 0) + b"".join(

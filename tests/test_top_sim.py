@@ -11,7 +11,7 @@ from lanner.golden.protocol import (HEADER, RECORD_HEADER, PacketType, RecordTyp
                                     frame_packet, packet)
 from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
-from lanner.sim.fast import FastModel, first_difference
+from lanner.sim.fast import FastModel, build_library, first_difference
 from packet_streams import packet_stream
 
 ASSET = Path(__file__).resolve().parents[1] / "host" / "assets" / "V_AIRPLANE_012_f100.png"
@@ -24,6 +24,12 @@ def model():
     model = FastModel()
     yield model
     model.close()
+
+
+def test_cache_keeps_the_library_not_the_build_objects(model):
+    """A library stays for every gateware version built; Verilator's objects must not."""
+    folder = build_library().parent
+    assert (folder / "liblanner_top.so").is_file() and not (folder / "obj").exists()
 
 
 def results(data):
