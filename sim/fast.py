@@ -115,18 +115,24 @@ void lanner_destroy(void *handle) {
 }
 
 /* Feed n bytes; returns how many were taken (fewer if the model stalls for max_idle cycles
-   with a byte waiting). The bytes arrive as from a link of num/den bytes per cycle (1/1: one
+   with a byte waiting), or -1 if, all taken, it neither sends a byte nor asks for more for
+   max_quiet cycles. The bytes arrive as from a link of num/den bytes per cycle (1/1: one
    offered every cycle) into a queue; the queue's longest length is kept in max_backlog.
    The wrapper's outputs do not depend on its inputs within a cycle, so each cycle needs only
    the two clock edges' evaluations (Verilator evaluates all input logic on every eval). */
 long lanner_feed(void *handle, const unsigned char *data, long n, long max_idle,
-                 long num, long den) {
+                 long max_quiet, long num, long den) {
     Model *m = static_cast<Model *>(handle);
     Vlanner_top *top = m->top;
-    long taken = 0, idle = 0, arrived = 0, credit = 0;
+    long taken = 0, idle = 0, arrived = 0, credit = 0, quiet = 0;
     for (;;) {
         if (taken >= n && top->hungry && !top->O_VALID)
             return taken;
+        if (taken >= n) {
+            quiet = top->O_VALID ? 0 : quiet + 1;
+            if (quiet > max_quiet)
+                return -1;
+        }
         for (credit += num; credit >= den && arrived < n; credit -= den)
             arrived++;
         if (arrived - taken > m->max_backlog)
@@ -249,17 +255,28 @@ class FastModel:
     ----------
     max_width, max_height, max_roi, max_window : int
         Build parameters, as for :class:`lanner.golden.top.Device`.
+    quiet_limit : int, optional
+        Cycles the device may work after the last byte without sending one; more, and it hung.
+        By default four times the longest legitimate silence: 255 recall passes over the
+        largest ROI after the frame's flush.
+
+    Members
+    -------
+    quiet_limit : int
     """
 
     def __init__(self, max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI,
-                 max_window=15):
+                 max_window=15, quiet_limit=None):
         self.handle = None
+        self.quiet_limit = quiet_limit or 4 * (256 * max_roi * max_roi + max_window * max_width
+                                               + 100_000)
         path = build_library(max_width, max_height, max_roi, max_window)
         self.lib = ctypes.CDLL(str(path))
         self.lib.lanner_create.restype = ctypes.c_void_p
         self.lib.lanner_destroy.argtypes = [ctypes.c_void_p]
         self.lib.lanner_feed.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_long,
-                                         ctypes.c_long, ctypes.c_long, ctypes.c_long]
+                                         ctypes.c_long, ctypes.c_long, ctypes.c_long,
+                                         ctypes.c_long]
         self.lib.lanner_feed.restype = ctypes.c_long
         self.lib.lanner_read.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_long]
         self.lib.lanner_read.restype = ctypes.c_long
@@ -291,7 +308,10 @@ class FastModel:
         if not 0 < num <= den:
             raise ValueError(f"rate must be a fraction in (0, 1], not {num}/{den}")
         taken = self.lib.lanner_feed(self.handle, data, len(data), MAX_CYCLES_PER_BYTE,
-                                     num, den)
+                                     self.quiet_limit, num, den)
+        if taken < 0:
+            raise ModelError(f"the simulated device took all {len(data)} bytes, then neither "
+                             f"answered nor asked for more for {self.quiet_limit} cycles")
         if taken != len(data):
             raise ModelError(f"the simulated device stopped taking bytes after {taken} of "
                              f"{len(data)}")

@@ -11,7 +11,7 @@ from lanner.golden.protocol import (HEADER, RECORD_HEADER, PacketType, RecordTyp
                                     frame_packet, packet)
 from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
-from lanner.sim.fast import FastModel, build_library, first_difference
+from lanner.sim.fast import FastModel, ModelError, build_library, first_difference
 from packet_streams import packet_stream
 
 ASSET = Path(__file__).resolve().parents[1] / "host" / "assets" / "V_AIRPLANE_012_f100.png"
@@ -30,6 +30,15 @@ def test_cache_keeps_the_library_not_the_build_objects(model):
     """A library stays for every gateware version built; Verilator's objects must not."""
     folder = build_library().parent
     assert (folder / "liblanner_top.so").is_file() and not (folder / "obj").exists()
+
+
+def test_a_device_that_goes_quiet_is_an_error_not_a_hang():
+    """All bytes taken, then no record within the limit (here far below a frame's real work):
+    the model reports it instead of clocking on for ever."""
+    model = FastModel(quiet_limit=100)
+    with pytest.raises(ModelError, match="neither answered nor asked for more for 100 cycles"):
+        model.feed(frame_packet(np.full((64, 64), 150, np.uint8), 1))
+    model.close()
 
 
 def results(data):
