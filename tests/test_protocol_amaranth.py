@@ -11,14 +11,13 @@ from amaranth.hdl import Value
 from amaranth.sim import Simulator
 
 from lanner.golden.gray import gray
-from lanner.golden.protocol import (ERROR_PAYLOAD, RECORD_HEADER, RESULT, Error, RecordType,
-                                    config_packet, crc16, record)
-from lanner.golden.top import Device
+from lanner.golden.protocol import RECORD_HEADER, RESULT, config_packet, crc16
 from lanner.rtl.protocol import (EventKind, PacketDecoder, RecordEncoder, RecordKind,
                                  config_layout, event_layout)
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import receive, send
 from lanner.sim.frames import unpack
+from lanner.sim.testbench.protocol import check_decoded, encoded, golden_records, pixel_frames
 from packet_streams import CONFIGS, packet_stream
 
 MAX_SIDE = 64
@@ -57,65 +56,20 @@ def decode(data, seed, gaps=(0.3, 0.3), vcd=None):
     else:
         with sim.write_vcd(str(vcd)):
             sim.run()
-    frames, current = [], []
-    for payload, _ in beats:
-        beat = unpack(pixel_layout(8), payload)
-        if beat["sof"]:
-            current = []
-        current.append(beat["data"][0])
-        if beat["eof"]:
-            frames.append(current)
-    return [(unpack(event_layout, e), c) for e, c in events], frames
-
-
-def golden_records(data):
-    """(kind, seq, error code, detail) of every record the golden device gives for ``data``."""
-    out, found, offset = Device(max_width=MAX_SIDE, max_height=MAX_SIDE).feed(data), [], 0
-    while offset < len(out):
-        magic, seq, length = RECORD_HEADER.unpack_from(out, offset)
-        payload = out[offset + RECORD_HEADER.size:offset + RECORD_HEADER.size + length]
-        code, detail = ERROR_PAYLOAD.unpack(payload) if magic == RecordType.ERROR.value else (0, 0)
-        found.append((RecordType(magic), seq, code, detail))
-        offset += RECORD_HEADER.size + length + 2
-    return found
-
-
-def as_records(events):
-    """The records the decoder's events stand for (FRAME events stand for none)."""
-    kinds = {EventKind.COMMIT: RecordType.RESULT, EventKind.CONFIG: RecordType.ACK,
-             EventKind.RESET: RecordType.ACK}
-    found = []
-    for event, _ in events:
-        kind = EventKind(event["kind"])
-        if kind == EventKind.ERROR:
-            found.append((RecordType.ERROR, event["seq"], event["code"], event["detail"]))
-        elif kind == EventKind.DROP:
-            found.append((RecordType.ERROR, event["seq"], Error.BAD_TRAILER, 0))
-        elif kind != EventKind.FRAME:
-            found.append((kinds[kind], event["seq"], 0, 0))
-    return found
+    return ([(unpack(event_layout, e), c) for e, c in events],
+            pixel_frames([unpack(pixel_layout(8), payload) for payload, _ in beats]))
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_decoder_follows_the_golden_device(seed, tmp_path):
     data, sent = packet_stream(seed, count=20, max_width=MAX_SIDE)
     events, frames = decode(data, seed, gaps=[(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)][seed % 4])
-    expected = golden_records(data)
-    got = as_records(events)
-    for n, (want, have) in enumerate(zip(expected, got)):
-        if want != have:
-            decode(data, seed, vcd=tmp_path / "decoder.vcd")
-            raise AssertionError(f"record {n}: expected {want}, got {have} "
-                                 f"(waveform: {tmp_path / 'decoder.vcd'})")
-    assert len(got) == len(expected), f"{len(got)} records, expected {len(expected)}"
-    # The pixels of every committed frame are the frame's gray values, in raster order.
-    starts = [e["seq"] for e, _ in events if EventKind(e["kind"]) == EventKind.FRAME]
-    committed = {e["seq"] for e, _ in events if EventKind(e["kind"]) == EventKind.COMMIT}
-    assert committed and len(frames) >= len(committed)
-    for seq, pixels in zip(starts, frames):
-        if seq in committed:
-            frame = sent[seq]
-            assert pixels == (gray(frame) if frame.ndim == 3 else frame).ravel().tolist(), seq
+    gray_sent = {seq: (gray(f) if f.ndim == 3 else f).tolist() for seq, f in sent.items()}
+    try:
+        check_decoded(golden_records(data, MAX_SIDE), [e for e, _ in events], frames, gray_sent)
+    except AssertionError as mismatch:
+        decode(data, seed, vcd=tmp_path / "decoder.vcd")
+        raise AssertionError(f"{mismatch} (waveform: {tmp_path / 'decoder.vcd'})") from None
 
 
 def test_decoder_shows_each_configuration_field():
@@ -170,10 +124,7 @@ def test_encoder_writes_golden_records(seed):
         code, detail = int(rng.integers(1, 9)), int(rng.integers(0, 1 << 32))
         kind = [RecordKind.RESULT, RecordKind.ACK, RecordKind.ERROR][n % 3]
         requests.append((kind, seq, code, detail, result))
-        expected += {RecordKind.RESULT: lambda: record(RecordType.RESULT, seq, result),
-                     RecordKind.ACK: lambda: record(RecordType.ACK, seq),
-                     RecordKind.ERROR: lambda: record(RecordType.ERROR, seq,
-                                                      ERROR_PAYLOAD.pack(code, detail))}[kind]()
+        expected += encoded(kind, seq, code, detail, result)
     got = encode(requests, seed)
     assert got == expected
     assert struct.unpack("<H", got[-2:])[0] == crc16(got[:-2][-(RECORD_HEADER.size + 5):])
