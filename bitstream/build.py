@@ -117,8 +117,13 @@ def build(board, out_dir, *, seed=1):
 
 
 def _failed_step(log):
-    """The last error-like line of a build log, for a one-line message."""
+    """The line of a build log that says what failed, for a one-line message: the first a tool
+    starts with ``ERROR``, else the last that mentions an error (a tally such as "0 warnings,
+    1 error" says nothing)."""
     lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]
+    for line in lines:
+        if line.startswith("ERROR"):
+            return line[:200]
     for line in reversed(lines):
         if "error" in line.lower():
             return line[:200]

@@ -140,3 +140,10 @@ def test_cli_build_tool_failure(monkeypatch, tmp_path, capsys):
     assert main(["build", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "lanner build: error: the build of cynthion failed" in err
+
+
+def test_a_failed_build_names_the_tool_s_error_not_its_tally(tmp_path):
+    log = tmp_path / "build.log"
+    log.write_text("Info: packing\nERROR: Net 'x' is multiply driven by cell ports a.Q and b.Q\n"
+                   "0 warnings, 1 error\n")
+    assert flow._failed_step(log) == "ERROR: Net 'x' is multiply driven by cell ports a.Q and b.Q"
