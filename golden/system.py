@@ -32,6 +32,7 @@ import numpy as np
 from . import _check
 from .blobs import blobs, select, sky_limit
 from .centroid import Moments, centroid, gated
+from .confirm import Confirmation
 from .gray import gray as to_gray
 from .kalman import F_POS, Kalman, Params, Status as TrackStatus
 from .recall import MAX_PASSES
@@ -169,8 +170,7 @@ class System:
         self.window = Window(0, 0, 0, 0)   # no ROI before the first frame
         self.tracking = False
         self.sky_estimate = None            # from the previous frame
-        self.history = 0                    # measurement bits of the last confirm_m frames
-        self.confirmed = False              # this track has been confirmed
+        self.confirmation = Confirmation(config.confirm_n, config.confirm_m)
 
     def step(self, image, horizon=None):
         """Process one frame; return its :class:`Record`.
@@ -231,11 +231,8 @@ class System:
             flags |= Flags.SATURATED
         status = {TrackStatus.IDLE: Status.ACQUIRING, TrackStatus.TRACKING: Status.TRACKING,
                   TrackStatus.COASTING: Status.COASTING, TrackStatus.LOST: Status.LOST}[prediction.status]
-        self.history = (self.history << 1 | measured) & ((1 << cfg.confirm_m) - 1)
         self.tracking = status in (Status.TRACKING, Status.COASTING)
-        self.confirmed = self.tracking and (
-            self.confirmed or bin(self.history).count("1") >= cfg.confirm_n)
-        detected = measured and self.confirmed
+        detected = self.confirmation.step(measured, self.tracking)
 
         # The next frame's ROI and gate, fixed now.
         half_px = 1 << (F_POS - 1)
