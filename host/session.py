@@ -29,13 +29,21 @@ class ProtocolError(Exception):
         self.rejected = rejected
 
 
+def _error(code):
+    """The :class:`Error` of an error record's code, or None for a code this host does not know."""
+    try:
+        return Error(code)
+    except ValueError:
+        return None
+
+
 def _explain(code, detail):
     """An error record in words."""
-    try:
-        name = Error(code).name.lower()
-    except ValueError:
+    error = _error(code)
+    if error is None:
         return f"unknown error {code} (detail {detail})"
-    if code == Error.OVERSIZE:
+    name = error.name.lower()
+    if error == Error.OVERSIZE:
         return (f"{name}: a {detail >> 16}x{detail & 0xFFFF} frame is empty or larger than this "
                 f"device's build takes")
     return f"{name} (detail {detail})"
@@ -95,12 +103,8 @@ class Session:
             if kind == RecordType.ERROR:
                 code, detail = ERROR_PAYLOAD.unpack(payload)
                 if got == seq:
-                    try:
-                        rejected = Error(code)
-                    except ValueError:
-                        rejected = None
                     raise ProtocolError(f"device rejected packet {seq}: {_explain(code, detail)}",
-                                        rejected)
+                                        _error(code))
                 self.skipped_errors.append((Error(code), got, detail))
                 continue
             if got != seq or kind != expected:

@@ -8,9 +8,8 @@ import pytest
 from amaranth.sim import Simulator
 
 from lanner.rtl.top import Divider
-from lanner.sim.testbench.divider import divisions, quotient
+from lanner.sim.testbench.divider import WIDTHS, divisions, quotient
 
-WIDTHS = [(8, 4), (37, 20)]
 
 
 @pytest.mark.parametrize("numerator_bits, denominator_bits", WIDTHS)

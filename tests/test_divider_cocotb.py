@@ -5,9 +5,9 @@ import pytest
 
 from lanner.rtl.top import Divider
 from lanner.sim import runner
+from lanner.sim.testbench.divider import WIDTHS
 
 MODULE = "lanner.sim.testbench.divider"
-WIDTHS = [(8, 4), (37, 20)]
 
 
 @pytest.fixture(scope="module", params=WIDTHS, ids=lambda w: f"{w[0]}by{w[1]}")

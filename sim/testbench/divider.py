@@ -11,7 +11,10 @@ from cocotb.triggers import FallingEdge, RisingEdge
 
 from lanner.sim.cocotb_stream import config, reset, start_clock
 
-__all__ = ["divisions", "quotient"]
+__all__ = ["WIDTHS", "divisions", "quotient"]
+
+#: (numerator bits, denominator bits) the tests build: a small divider, one of the top's size.
+WIDTHS = [(8, 4), (37, 20)]
 
 
 def divisions(rng, numerator_bits, denominator_bits, count):
