@@ -184,11 +184,14 @@ def _eval(args):
     report["targets"] = targets(rendered, frames, report.get("halmstad_dev"))
     write_report(args.out, report, frames)
     overall = rendered["overall"]
+    goals = report["targets"].values()
+    measured = [goal for goal in goals if goal["measured"]]
     print(f"lanner eval: rendered {overall['frames']} frames, detection rate "
           f"{overall['detection_rate']:.2f}, false alarms per frame "
           f"{overall['false_alarms_per_frame']:.2f}; goals met "
-          f"{sum(t['met'] for t in report['targets'].values())} of {len(report['targets'])}; "
-          f"report in {args.out / 'report.json'}", file=sys.stderr)
+          f"{sum(goal['met'] for goal in measured)} of {len(measured)} measured"
+          f"{f' ({len(goals) - len(measured)} not measured)' if len(measured) < len(goals) else ''}"
+          f"; report in {args.out / 'report.json'}", file=sys.stderr)
     return 0
 
 

@@ -76,13 +76,14 @@ def _detection_range(frames, bin_m=250.0):
     return farthest
 
 
-def evaluate_rendered(suite="small", seed=0):
-    """Render the suite's encounters, run the golden system, score every frame."""
+def evaluate_rendered(suite="small", seed=0, detector=System):
+    """Render the suite's encounters, run the detector (a fresh ``detector()`` per sequence:
+    the golden system by default), score every frame."""
     encounters, clouds, camera, count = SUITES[suite]
     per_frame, cases = [], {}
     for name in encounters:
         for level in clouds:
-            system = System()
+            system = detector()
             fps = count / 27.0
             threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
             frames = []
@@ -191,14 +192,14 @@ def _labels(path):
     return boxes
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None):
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, detector=System):
     """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes."""
     clips = sorted(Path(clips_dir).glob("V_AIRPLANE_*.mp4"))[:limit]
     per_frame, cases = [], {}
     for clip in clips:
         boxes = _labels(clip.with_name(clip.stem + "_LABELS.csv"))
         capture = cv2.VideoCapture(str(clip))
-        system, frames, n = System(), [], 0
+        system, frames, n = detector(), [], 0
         while frames_per_clip is None or n < frames_per_clip:
             ok, image = capture.read()
             if not ok:
@@ -224,8 +225,17 @@ def _clip_summary(frames):
             "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / max(len(frames), 1)}
 
 
-def evaluate_aot(aot_dir, downscale=6):
-    """False alarms on the AOT frames, downscaled (each frame as a sequence of one)."""
+#: Frames each AOT still is held for: one second at 10 frames/s, so that acquisition, the ROI
+#: and the N-of-M confirmation all get their frames (two frames could never confirm 3 of 4).
+STILL_FRAMES = 10
+
+
+def evaluate_aot(aot_dir, downscale=6, detector=System):
+    """False alarms on the AOT frames, downscaled, each held as a still for ``STILL_FRAMES``.
+
+    Every detection outside the approximate box is a false alarm; ``false_alarms_per_frame``
+    counts them over all the frames shown (stills × ``STILL_FRAMES``).
+    """
     aot_dir = Path(aot_dir)
     approx = json.loads((aot_dir / "approx_locations_NOT_GROUND_TRUTH.json").read_text())
     results = []
@@ -235,18 +245,28 @@ def evaluate_aot(aot_dir, downscale=6):
             continue
         small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
                            interpolation=cv2.INTER_AREA)
-        system = System()
-        # Two frames: acquisition places the ROI from the first, the second is segmented.
-        system.step(small)
-        record = system.step(small).as_json()
+        system = detector()
         box = entry.get("approx_box")
-        inside = False
-        if record["detected"] and box:
-            x, y, w, h = (v / downscale for v in box)
-            inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
-        results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
-    return {"frames": len(results), "downscale": downscale,
-            "false_alarms_per_frame": sum(r["false_alarm"] for r in results) / max(len(results), 1)}
+        false_alarms = in_box = 0
+        for _ in range(STILL_FRAMES):
+            record = system.step(small).as_json()
+            if not record["detected"]:
+                continue
+            inside = False
+            if box:
+                x, y, w, h = (v / downscale for v in box)
+                inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
+            in_box += inside
+            false_alarms += not inside
+        results.append({"file": entry["file"], "false_alarms": false_alarms,
+                        "detections_in_box": in_box})
+    shown = len(results) * STILL_FRAMES
+    return {"stills": len(results), "frames": shown, "frames_per_still": STILL_FRAMES,
+            "downscale": downscale,
+            "false_alarms_per_frame": sum(r["false_alarms"] for r in results) / max(shown, 1),
+            "stills_with_false_alarms": sum(r["false_alarms"] > 0 for r in results),
+            "detections_in_box": sum(r["detections_in_box"] for r in results),
+            "per_still": results}
 
 
 def targets(rendered, rendered_frames, halmstad=None):
@@ -258,8 +278,10 @@ def targets(rendered, rendered_frames, halmstad=None):
     and from the estimation issue, time to closest approach within 10 % 5 s after track start.
     """
     def goal(value, limit, at_most):
-        met = value is not None and (value <= limit if at_most else value >= limit)
-        return {"value": value, "goal": limit, "at_most": at_most, "met": bool(met)}
+        # Unmeasured (the suite has no such frames) is neither met nor missed.
+        met = None if value is None else bool(value <= limit if at_most else value >= limit)
+        return {"value": value, "goal": limit, "at_most": at_most, "met": met,
+                "measured": value is not None}
 
     calm = [f for f in rendered_frames if f["clouds"] != "high"]
     visible = [f for f in calm if f["wing_px"] is not None and f["wing_px"] >= 2]

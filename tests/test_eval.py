@@ -1,9 +1,17 @@
 """``lanner eval``: the small suite runs and writes its report and plots (no targets asserted)."""
 
 import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
 
 from lanner.host.cli import main
-from lanner.host.evaluate import _score_rendered, _summary
+from lanner.host.evaluate import _score_rendered, _summary, evaluate_aot
+
+AOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "aot"
 
 
 def test_small_eval_writes_report_and_plots(tmp_path):
@@ -16,7 +24,10 @@ def test_small_eval_writes_report_and_plots(tmp_path):
                                                 "crossing/clear", "crossing/medium"}
     goals = report["targets"]
     assert {"rendered_detection_rate_wing_2px", "centroid_rms_px_at_1km"} <= set(goals)
-    assert all(isinstance(goal["met"], bool) for goal in goals.values())
+    # The small suite renders no high clouds: that goal is not measured, neither met nor missed.
+    assert goals["rendered_high_clouds_detection_rate"] == {
+        "value": None, "goal": 0.95, "at_most": False, "met": None, "measured": False}
+    assert all(isinstance(goal["met"], bool) for goal in goals.values() if goal["measured"])
     assert (tmp_path / "detection_vs_range.png").stat().st_size > 0
     assert (tmp_path / "threat_vs_time.png").stat().st_size > 0
     threat = report["rendered"]["cases"]["crossing/clear"]["threat"]
@@ -35,3 +46,35 @@ def test_scoring_rules():
     summary = _summary([hit, miss, none], focal=1000.0)
     assert summary["detection_rate"] == 1 / 3 and summary["false_alarms_per_frame"] == 1 / 3
     assert summary["detection_rate_per_wing_px"] == {"3-5": {"frames": 3, "detection_rate": 1 / 3}}
+
+
+def _aot_folder(tmp_path, box):
+    """One AOT-like still: a dark aircraft-sized blob on a flat sky, and its approximate box."""
+    frame = np.full((240, 320), 150, np.uint8)
+    frame[100:103, 200:206] = 80
+    cv2.imwrite(str(tmp_path / "still.png"), frame)
+    (tmp_path / "approx_locations_NOT_GROUND_TRUTH.json").write_text(json.dumps(
+        {"frames": [{"file": "still.png", "approx_box": box}]}))
+    return tmp_path
+
+
+def test_aot_stills_are_held_long_enough_to_confirm(tmp_path):
+    # Two frames of a still could never confirm 3 of 4, so any detector read 0 false alarms.
+    elsewhere = evaluate_aot(_aot_folder(tmp_path, [10, 10, 20, 20]), downscale=1)
+    assert elsewhere["false_alarms_per_frame"] > 0.5 and elsewhere["stills_with_false_alarms"] == 1
+    around = evaluate_aot(_aot_folder(tmp_path, [195, 95, 16, 12]), downscale=1)
+    assert around["false_alarms_per_frame"] == 0 and around["detections_in_box"] > 5
+
+
+class _Stuck:
+    """A deliberately bad detector: always reports the image centre, confirmed."""
+
+    def step(self, image, horizon=None):
+        height, width = np.asarray(image).shape[:2]
+        return SimpleNamespace(as_json=lambda: {"detected": True, "x": width / 2, "y": height / 2,
+                                                "wing_px": 5.0, "status": "tracking"})
+
+
+@pytest.mark.skipif(not AOT.is_dir(), reason="no ../shared real data beside the checkout")
+def test_a_bad_detector_scores_badly_on_aot():
+    assert evaluate_aot(AOT, detector=_Stuck)["false_alarms_per_frame"] >= 0.9
