@@ -1,6 +1,7 @@
 """The ``lanner`` command line."""
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from importlib.metadata import version
@@ -153,7 +154,8 @@ def _scene(args):
     try:
         camera = Camera(args.width, args.height, args.hfov, args.mount)
         out = write_scene(args.out, args.encounter, camera, args.frames, args.fps, args.clouds,
-                          args.seed)
+                          args.seed, start=args.start, target_sky=args.target_sky,
+                          quality=args.quality)
     except ValueError as error:
         print(f"lanner scene: error: {error}", file=sys.stderr)
         return 2
@@ -315,10 +317,21 @@ def main(argv=None):
                           "2448x2048 with N=2; positions, sizes and the video are then those of "
                           "the shrunk frame (default: %(default)s)")
     run.set_defaults(handler=_run)
-    from .scene import CLOUDS, ENCOUNTERS
+    from .scene import CLOUDS, ENCOUNTERS, TARGET_SKIES
     scene = commands.add_parser("scene", help="render an encounter with ground truth")
     scene.add_argument("--encounter", choices=sorted(ENCOUNTERS), default="head-on")
     scene.add_argument("--clouds", choices=CLOUDS, default="clear")
+    scene.add_argument("--target-sky", choices=TARGET_SKIES, default="any",
+                       help="behind the intruder: clouds where they fall, clear sky (cloud edges "
+                            "elsewhere) or a cloud (default: %(default)s)")
+    scene.add_argument("--quality", type=_number(int, lambda value: 1 <= value <= 100,
+                                                 "an integer from 1 to 100"),
+                       help="compress each frame as a JPEG of this quality, like a video codec "
+                            "(60 looks like the Halmstad clips); default: no compression")
+    scene.add_argument("--start", type=_number(float, math.isfinite, "a finite number"),
+                       default=0.0, metavar="S",
+                       help="time of the first frame in the encounter, s; negative starts before "
+                            "the encounter's initial positions (default: %(default)s)")
     scene.add_argument("--frames", type=_positive_int, default=60)
     scene.add_argument("--fps", type=_positive_float, default=10.0)
     scene.add_argument("--width", type=_positive_int, default=1024)

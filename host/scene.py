@@ -4,8 +4,10 @@ Point-mass own aircraft and intruder (double integrators) in NED coordinates, a 
 fixed to NED (looking north, image right = east, image down = down, as in the paper's
 experiments) or to the own aircraft's body, a Cessna-172-like intruder made of boxes (11 m high
 wing, fuselage, tail; parts brighter and darker than the sky) ray-cast with supersampling so that
-targets of 1-3 px have the right coverage, a sky with a gradient and clouds at four contrast
-levels, sensor blur and noise. Every frame comes with its truth.
+targets of 1-3 px have the right coverage, in front of a sky, clouds and ground drawn after real
+frames (:mod:`lanner.host.sky`), through sensor blur, noise and optionally block compression.
+Every frame comes with its truth, including what is behind the intruder (``background``: clear
+sky, cloud or ground).
 """
 
 import json
@@ -17,12 +19,14 @@ import cv2
 import numpy as np
 
 from ..golden.sarse import rotation
+from .sky import Sky, sensor
 
-__all__ = ["Camera", "Encounter", "ENCOUNTERS", "CLOUDS", "render_sequence", "write_scene",
-           "WINGSPAN"]
+__all__ = ["Camera", "Encounter", "ENCOUNTERS", "CLOUDS", "TARGET_SKIES", "render_sequence",
+           "write_scene", "WINGSPAN"]
 
 WINGSPAN = 11.0     # Cessna 172, m
 CLOUDS = ("clear", "low", "medium", "high")
+TARGET_SKIES = ("any", "clear", "cloud")
 
 # The intruder as boxes in its body frame (x forward, y right, z down), metres, with a gray shade:
 # (centre, half sizes, shade). Seen from below or level, the high wing's underside is in shadow,
@@ -110,25 +114,6 @@ ENCOUNTERS = {
 }
 
 
-def _sky(camera, clouds, rng, horizon_row):
-    """Gray sky (float, 0-255) with a gradient towards the horizon and fractal clouds."""
-    rows = np.arange(camera.height)[:, None]
-    sky = 150 + 40 * np.clip(rows / max(horizon_row, 1), 0, 1) ** 2 + np.zeros((1, camera.width))
-    if clouds != "clear":
-        amplitude = {"low": 10, "medium": 30, "high": 90}[clouds]
-        field = np.zeros((camera.height, camera.width))
-        for scale in (256, 96, 32, 12):
-            small = rng.normal(0, 1, (camera.height // scale + 2, camera.width // scale + 2))
-            field += cv2.resize(small, (camera.width, camera.height),
-                                interpolation=cv2.INTER_CUBIC) * (scale / 256) ** 0.5
-        cover = np.clip((field - 0.3) * 1.5, 0, 1)
-        shade = amplitude * (1 if clouds != "high" else np.sign(field - 0.8))
-        sky = sky + cover * shade
-    ground = rows > horizon_row
-    sky = np.where(ground, 90 + 10 * rng.normal(0, 1, sky.shape), sky)
-    return sky
-
-
 def _render_target(camera, p_cam, attitude_cam, supersample):
     """Coverage-weighted shade of the intruder: (x0, y0, coverage, shade) over its window."""
     distance = p_cam[0]
@@ -167,10 +152,28 @@ def _render_target(camera, p_cam, attitude_cam, supersample):
 
 
 def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="clear", seed=0,
-                    blur=0.6, noise=2.0, supersample=8):
-    """Yield (BGR frame, truth dict) for each frame of an encounter."""
+                    blur=0.6, noise=2.0, supersample=8, start=0.0, target_sky="any", quality=None):
+    """(BGR frame, truth dict) for each frame of an encounter, as an iterator.
+
+    Frame ``n`` shows time ``start + n / fps``. ``target_sky``: ``any`` (the clouds where they
+    fall), ``clear`` (clear sky around the intruder's path, cloud edges elsewhere) or ``cloud``
+    (a cloud behind its whole path). ``quality`` (1-100) compresses each frame as a JPEG of that
+    quality (a video codec's block artefacts and flattened noise; 60 looks like the Halmstad
+    clips' H.264). Arguments are checked here, before the first frame.
+    """
     if clouds not in CLOUDS:
         raise ValueError(f"clouds must be one of {', '.join(CLOUDS)}, not {clouds!r}")
+    if target_sky not in TARGET_SKIES:
+        raise ValueError(f"target_sky must be one of {', '.join(TARGET_SKIES)}, not {target_sky!r}")
+    if quality is not None and (isinstance(quality, bool) or not isinstance(quality, int)
+                                or not 1 <= quality <= 100):
+        raise ValueError(f"quality must be an integer from 1 to 100, not {quality!r}")
+    return _frames(encounter, camera, frames, fps, clouds, seed, blur, noise, supersample, start,
+                   target_sky, quality)
+
+
+def _frames(encounter, camera, frames, fps, clouds, seed, blur, noise, supersample, start,
+            target_sky, quality):
     rng = np.random.default_rng(seed)
     roll, pitch, yaw = (math.radians(a) for a in encounter.own_attitude)
     body_to_ned = rotation(roll, pitch, yaw)
@@ -178,17 +181,25 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
     if camera.mount == "body":
         ned_to_cam = body_to_ned.T
     # The horizon lies below eye level by the dip of a spherical earth, sqrt(2h/R).
-    dip = math.sqrt(max(-encounter.own_position[2], 0.0) * 2 / 6.371e6)
+    altitude = max(-encounter.own_position[2], 0.0)
+    dip = math.sqrt(altitude * 2 / 6.371e6)
     horizon_row = int(round((camera.height - 1) / 2 + camera.focal
                             * math.tan(dip + (pitch if camera.mount == "body" else 0.0))))
-    sky = _sky(camera, clouds, rng, horizon_row)
-    for n in range(frames):
-        t = n / fps
+    times = [start + n / fps for n in range(frames)]
+    track = []
+    for t in times:
+        own, intruder, _ = encounter.state(t)
+        p_cam = ned_to_cam @ (intruder - own)
+        if p_cam[0] > 1.0:
+            track.append((*camera.project(p_cam), t - start))
+    sky = Sky(camera.width, camera.height, camera.focal, clouds, rng, horizon_row, altitude,
+              frames / fps, track, target_sky if track else "any")
+    for n, t in enumerate(times):
         own, intruder, heading = encounter.state(t)
         relative = intruder - own
         p_cam = ned_to_cam @ relative
         attitude_cam = ned_to_cam @ rotation(0.0, 0.0, heading)
-        image = sky.copy()
+        image = sky.background(t - start, own[0] - encounter.own_position[0])
         target = _render_target(camera, p_cam, attitude_cam, supersample)
         own_velocity, own_acceleration = encounter.own_motion(t)
         truth = {"frame": n, "t": t, "own_ned": own.tolist(), "intruder_ned": intruder.tolist(),
@@ -200,7 +211,8 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
                  "range_m": float(np.linalg.norm(relative)),
                  "direction_cam": (p_cam / np.linalg.norm(p_cam)).tolist(),
                  "subtended_rad": 2 * math.atan(WINGSPAN / (2 * np.linalg.norm(relative))),
-                 "horizon_row": horizon_row, "visible": False, "x": None, "y": None, "wing_px": None}
+                 "horizon_row": horizon_row, "visible": False, "x": None, "y": None, "wing_px": None,
+                 "background": None}
         if target is not None:
             x0, y0, coverage, shaded = target
             ys, xs = np.mgrid[y0:y0 + coverage.shape[0], x0:x0 + coverage.shape[1]]
@@ -214,42 +226,44 @@ def render_sequence(encounter, camera=Camera(), frames=60, fps=10.0, clouds="cle
                 # relative to the wing's typical column (edge columns are partly covered).
                 column = (coverage * inside).sum(axis=0)
                 typical = np.median(column[column > 0]) if (column > 0).any() else 1.0
+                x, y = float((weight * xs).sum() / weight.sum()), float((weight * ys).sum() / weight.sum())
                 truth.update({
-                    "visible": True,
-                    "x": float((weight * xs).sum() / weight.sum()),
-                    "y": float((weight * ys).sum() / weight.sum()),
+                    "visible": True, "x": x, "y": y,
                     "wing_px": camera.focal * WINGSPAN / p_cam[0],
                     "coverage_px": float(weight.sum()),
                     "rendered_wing_px": float(np.minimum(column / typical, 1.0).sum()),
+                    # What is behind the intruder: ground, cloud or clear sky.
+                    "background": "ground" if y > horizon_row else
+                                  "cloud" if sky.cover_at(x, y, t - start) > 0.5 else "clear",
                 })
-        if blur > 0:
-            image = cv2.GaussianBlur(image, (0, 0), blur)
-        image = image + rng.normal(0, noise, image.shape)
-        gray = np.clip(np.round(image), 0, 255).astype(np.uint8)
+        gray = sensor(image, rng, blur, noise, quality)
         # A bluish sky: the gray levels above, in BGR with the same luminance ordering.
-        bgr = np.stack([np.clip(gray * 1.08, 0, 255), gray, np.clip(gray * 0.92, 0, 255)],
-                       axis=-1).astype(np.uint8)
+        bgr = cv2.merge([cv2.convertScaleAbs(gray, alpha=1.08), gray,
+                         cv2.convertScaleAbs(gray, alpha=0.92)])
         yield bgr, truth
 
 
 def write_scene(out_dir, encounter_name="head-on", camera=Camera(), frames=60, fps=10.0,
-                clouds="clear", seed=0):
-    """Render an encounter into ``out_dir``: frames/NNNNN.png, truth.jsonl, scene.json."""
+                clouds="clear", seed=0, **options):
+    """Render an encounter into ``out_dir``: frames/NNNNN.png, truth.jsonl, scene.json.
+
+    ``options``: :func:`render_sequence`'s ``start``, ``target_sky`` and ``quality``.
+    """
     if encounter_name not in ENCOUNTERS:
         raise ValueError(f"encounter must be one of {', '.join(ENCOUNTERS)}, not {encounter_name!r}")
     if not isinstance(frames, int) or frames < 1:
         raise ValueError(f"frames must be a positive integer, not {frames!r}")
     if not fps > 0:
         raise ValueError(f"fps must be positive, not {fps!r}")
+    encounter = ENCOUNTERS[encounter_name]
+    rendered = render_sequence(encounter, camera, frames, fps, clouds, seed, **options)
     out_dir = Path(out_dir)
     (out_dir / "frames").mkdir(parents=True, exist_ok=True)
-    encounter = ENCOUNTERS[encounter_name]
     with open(out_dir / "truth.jsonl", "w") as truth_file:
-        for n, (frame, truth) in enumerate(render_sequence(encounter, camera, frames, fps,
-                                                           clouds, seed)):
+        for n, (frame, truth) in enumerate(rendered):
             cv2.imwrite(str(out_dir / "frames" / f"{n:05d}.png"), frame)
             truth_file.write(json.dumps(truth) + "\n")
     (out_dir / "scene.json").write_text(json.dumps({
         "encounter": asdict(encounter), "camera": asdict(camera), "frames": frames, "fps": fps,
-        "clouds": clouds, "seed": seed, "wingspan_m": WINGSPAN}, indent=2) + "\n")
+        "clouds": clouds, "seed": seed, "wingspan_m": WINGSPAN} | options, indent=2) + "\n")
     return out_dir

@@ -3,6 +3,7 @@
 import json
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -61,12 +62,88 @@ def test_target_is_darker_and_brighter_than_the_sky():
     assert patch.min() < sky - 40 and patch.max() > sky + 20
 
 
-def test_cloud_levels_raise_the_contrast():
-    spreads = []
-    for clouds in ("clear", "low", "medium", "high"):
-        image, _ = still(2000, clouds=clouds, noise=0, seed=3)
-        spreads.append(image[:200, :, 1].astype(float).std())
-    assert spreads == sorted(spreads) and spreads[-1] > 2 * spreads[1], spreads
+def _contrasty_tiles(image, horizon_row, tile=32):
+    """Fraction of 32×32 sky tiles whose largest |p - 15×15 box mean| reaches 20 (the global
+    threshold's offset): edges and texture a local threshold sees."""
+    gray = image[..., 1].astype(np.float32)
+    contrast = np.abs(gray - cv2.blur(gray, (15, 15), borderType=cv2.BORDER_REPLICATE))
+    rows, cols = (horizon_row - 8) // tile, image.shape[1] // tile
+    tiles = contrast[:rows * tile, :cols * tile].reshape(rows, tile, cols, tile).max(axis=(1, 3))
+    return float((tiles >= 20).mean())
+
+
+def test_medium_clouds_are_not_clear_sky_to_a_local_threshold():
+    """The renderer's clouds as real ones (docs/eval.md): the old medium clouds had no such tile,
+    like clear sky; cumulus edges and back-lit rims do."""
+    share = {clouds: np.mean([_contrasty_tiles(image, truth["horizon_row"]) for image, truth in
+                              (still(2000, clouds=clouds, seed=seed) for seed in (1, 2))])
+             for clouds in ("clear", "low", "medium", "high")}
+    assert share["clear"] == share["low"] == 0, share
+    assert share["medium"] > 0.1 and share["high"] > 0.3, share
+
+
+def test_renders_are_deterministic_per_seed():
+    first, truth = still(2000, clouds="high", seed=4)
+    again, _ = still(2000, clouds="high", seed=4)
+    other, _ = still(2000, clouds="high", seed=5)
+    assert np.array_equal(first, again) and not np.array_equal(first, other)
+    assert truth["background"] in ("clear", "cloud")
+
+
+def _steady(target_sky, clouds="medium", frames=6, **kwargs):
+    encounter = Encounter("steady", own_velocity=(50, 0, 0), intruder_position=(1500, 200, -400),
+                          intruder_velocity=(50, 8, 0))
+    return list(render_sequence(encounter, frames=frames, clouds=clouds, seed=2,
+                                target_sky=target_sky, **kwargs))
+
+
+@pytest.mark.parametrize("clouds", ["low", "medium", "high"])
+def test_the_target_can_have_clear_sky_or_a_cloud_behind_it(clouds):
+    clear = _steady("clear", clouds)
+    assert all(truth["background"] == "clear" for _, truth in clear)
+    if clouds != "low":
+        # Clear sky around the target, cloud edges elsewhere in the same frame.
+        assert _contrasty_tiles(clear[0][0], clear[0][1]["horizon_row"]) > 0.05
+    assert all(truth["background"] == "cloud" for _, truth in _steady("cloud", clouds))
+
+
+@pytest.mark.parametrize("clouds", ["clear", "medium"])
+def test_clouds_drift_and_the_ground_flows_past(clouds):
+    frames = _steady("any", clouds, frames=11, noise=0)
+    (first, truth), (last, _) = frames[0], frames[-1]
+    horizon = truth["horizon_row"]
+    sky = np.abs(first[:horizon - 8, :, 1].astype(int) - last[:horizon - 8, :, 1])
+    ground = np.abs(first[horizon + 20:, :, 1].astype(int) - last[horizon + 20:, :, 1])
+    # One second apart: the target moved a few pixels, the clouds a few more, the ground a lot.
+    assert (sky > 0).mean() < 0.01 if clouds == "clear" else (sky > 2).mean() > 0.02
+    assert ground.mean() > 5
+
+
+def test_block_compression_flattens_the_noise_like_the_real_clips():
+    """JPEG quality 60: the Halmstad clips' H.264 look, noise of a few hundredths of a level in
+    flat sky with the steps at the 8-px block boundaries (docs/eval.md)."""
+    def flat_sky_noise_and_blocks(quality):
+        image, truth = still(2000, quality=quality)
+        sky = image[:truth["horizon_row"] - 8, :, 1].astype(np.float32)
+        laplacian = cv2.filter2D(sky, -1, np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32))
+        steps = np.abs(np.diff(sky, axis=1))
+        at_boundary = (np.arange(steps.shape[1]) % 8) == 7
+        return (np.sqrt(np.pi / 2) * np.abs(laplacian[1:-1, 1:-1]).mean() / 6,
+                steps[:, at_boundary].mean() / steps[:, ~at_boundary].mean())
+    raw_noise, raw_blocks = flat_sky_noise_and_blocks(None)
+    noise, blocks = flat_sky_noise_and_blocks(60)
+    assert raw_noise == pytest.approx(2.0, rel=0.1) and raw_blocks == pytest.approx(1.0, abs=0.1)
+    assert noise < 0.2 and blocks > 3
+
+
+def test_tall_objects_rise_above_the_horizon_at_low_altitude():
+    def skyline(altitude):
+        encounter = Encounter("low", own_position=(0, 0, -altitude), own_velocity=(0, 0, 0),
+                              intruder_position=(-10, 0, -altitude), intruder_velocity=(0, 0, 0))
+        image, truth = next(render_sequence(encounter, noise=0, blur=0))
+        band = image[truth["horizon_row"] - 6:truth["horizon_row"] - 1, :, 1].astype(int)
+        return int((band < band.max() - 40).sum())
+    assert skyline(300) == 0 and skyline(5) > 20
 
 
 def test_scene_command_writes_frames_and_truth(tmp_path):
