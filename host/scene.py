@@ -3,8 +3,8 @@
 Point-mass own aircraft and intruder (double integrators) in NED coordinates, a pinhole camera
 fixed to NED (looking north, image right = east, image down = down, as in the paper's
 experiments) or to the own aircraft's body, a Cessna-172-like intruder made of boxes (11 m high
-wing, fuselage, tail; parts brighter and darker than the sky) ray-cast with supersampling so that
-targets of 1-3 px have the right coverage, in front of a sky, clouds and ground drawn after real
+wing, fuselage, tail; parts brighter and darker than the sky) rasterised with supersampling so
+that targets of 1-3 px have the right coverage, in front of a sky, clouds and ground drawn after real
 frames (:mod:`lanner.host.sky`), through sensor blur, noise and optionally block compression.
 Every frame comes with its truth, including what is behind the intruder (``background``: clear
 sky, cloud or ground).
@@ -25,6 +25,7 @@ __all__ = ["Camera", "Encounter", "ENCOUNTERS", "CLOUDS", "TARGET_SKIES", "rende
            "write_scene", "WINGSPAN"]
 
 WINGSPAN = 11.0     # Cessna 172, m
+THINNEST_M = 0.1    # the model's thinnest part (the fin), m
 CLOUDS = ("clear", "low", "medium", "high")
 TARGET_SKIES = ("any", "clear", "cloud")
 
@@ -114,40 +115,66 @@ ENCOUNTERS = {
 }
 
 
+#: The eight corners of a unit box.
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+
+
+def _inset(polygon, distance):
+    """A convex polygon (N×2) with every edge moved ``distance`` inward."""
+    area = np.sum(polygon[:, 0] * np.roll(polygon[:, 1], -1)
+                  - np.roll(polygon[:, 0], -1) * polygon[:, 1])
+    lines = []
+    for p, q in zip(polygon, np.roll(polygon, -1, axis=0)):
+        edge = q - p
+        length = math.hypot(*edge)
+        if length > 1e-9:
+            inward = math.copysign(1.0, area) * np.array([-edge[1], edge[0]]) / length
+            lines.append((p + distance * inward, edge / length))
+    corners = []
+    for (p1, d1), (p2, d2) in zip(lines[-1:] + lines[:-1], lines):
+        cross = d1[0] * d2[1] - d1[1] * d2[0]
+        t = ((p2 - p1)[0] * d2[1] - (p2 - p1)[1] * d2[0]) / cross if abs(cross) > 1e-9 else None
+        corners.append(p2 if t is None else p1 + t * d1)
+    return np.array(corners)
+
+
 def _render_target(camera, p_cam, attitude_cam, supersample):
-    """Coverage-weighted shade of the intruder: (x0, y0, coverage, shade) over its window."""
+    """Coverage-weighted shade of the intruder: (x0, y0, coverage, shade) over its window.
+
+    Each part's projected outline (the convex hull of its corners) is filled on a grid of
+    ``s × s`` samples a pixel, far parts first, so that nearer ones cover them. OpenCV's fill
+    takes in both edge samples, so each outline is first moved half a sample inward: the
+    coverage is then that of ray casting (within 0.1 %, 3 % for the nearest face-on views).
+    """
     distance = p_cam[0]
     if distance <= 1.0:
         return None
     cx, cy = camera.project(p_cam)
-    half = camera.focal * 7.0 / distance + 2          # the model fits in a 14 m sphere
+    half = camera.focal * 7.0 / distance + 1          # the model fits in a 14 m sphere
     x0, y0 = int(math.floor(cx - half)), int(math.floor(cy - half))
     size = int(math.ceil(2 * half)) + 1
     if x0 + size < 0 or y0 + size < 0 or x0 >= camera.width or y0 >= camera.height:
         return None
-    s = supersample
-    offsets = (np.arange(size * s) + 0.5) / s - 0.5
-    u, v = np.meshgrid(x0 + offsets, y0 + offsets)
-    rays = np.stack([np.ones_like(u), (u - (camera.width - 1) / 2) / camera.focal,
-                     (v - (camera.height - 1) / 2) / camera.focal], axis=-1)
-    # Into the intruder's body frame: origin at the camera, minus the intruder's position.
-    to_body = attitude_cam.T
-    origin = to_body @ (-np.asarray(p_cam))
-    directions = rays @ to_body.T
-    nearest = np.full(u.shape, np.inf)
-    shade = np.zeros(u.shape)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for centre, halves, gray in PARTS:
-            low = (np.subtract(centre, halves) - origin) / directions
-            high = (np.add(centre, halves) - origin) / directions
-            t_near = np.nanmax(np.minimum(low, high), axis=-1)
-            t_far = np.nanmin(np.maximum(low, high), axis=-1)
-            hit = (t_far >= t_near) & (t_far > 0) & (t_near < nearest)
-            nearest = np.where(hit, t_near, nearest)
-            shade = np.where(hit, gray, shade)
-    covered = np.isfinite(nearest)
-    coverage = covered.reshape(size, s, size, s).mean(axis=(1, 3))
-    shaded = (shade * covered).reshape(size, s, size, s).sum(axis=(1, 3)) / (s * s)
+    # At least three samples across the thinnest part (the 0.1 m fin), else a far target's
+    # coverage flickers from frame to frame with its sub-pixel position (0.09 to 0.47 px² at
+    # 4 km with 8 samples a pixel).
+    s = max(supersample, min(math.ceil(3 * distance / (camera.focal * THINNEST_M)), 96))
+    parts = []
+    for index, (centre, halves, _) in enumerate(PARTS):
+        corners = (np.asarray(centre) + _CORNERS * halves) @ attitude_cam.T + p_cam
+        if (corners[:, 0] <= 1.0).any():
+            continue                                   # a part reaching behind the camera
+        u = (camera.width - 1) / 2 + camera.focal * corners[:, 1] / corners[:, 0]
+        v = (camera.height - 1) / 2 + camera.focal * corners[:, 2] / corners[:, 0]
+        samples = np.stack([(u - x0 + 0.5) * s - 0.5, (v - y0 + 0.5) * s - 0.5], axis=1)
+        outline = _inset(cv2.convexHull(samples.astype(np.float32))[:, 0, :].astype(float), 0.5)
+        parts.append((corners[:, 0].mean(), index, np.round(outline * 16).astype(np.int32)))
+    canvas = np.zeros((size * s, size * s), np.uint8)          # part index + 1, 0 for sky
+    for _, index, outline in sorted(parts, key=lambda part: -part[0]):
+        cv2.fillConvexPoly(canvas, outline, index + 1, lineType=cv2.LINE_8, shift=4)
+    shades = np.array([0.0] + [gray for _, _, gray in PARTS])
+    coverage = (canvas > 0).reshape(size, s, size, s).mean(axis=(1, 3))
+    shaded = shades[canvas].reshape(size, s, size, s).sum(axis=(1, 3)) / (s * s)
     return x0, y0, coverage, shaded
 
 

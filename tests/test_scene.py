@@ -34,12 +34,20 @@ def test_paper_resolution_at_one_kilometre():
 
 
 def test_small_targets_keep_their_coverage():
-    """Supersampling: a target of 1-3 px still covers its projected area, not 0 or a whole pixel."""
+    """Supersampling: a target of 1-3 px still covers its projected area, which falls with the
+    square of the distance, not 0 or a whole pixel, and it does not flicker as it moves by
+    fractions of a pixel (with a fixed 8 samples a pixel its thin wing and fin came and went:
+    0.09 to 0.47 px² at 4 km)."""
+    _, near = still(1000, noise=0, blur=0)
     for distance in (3000, 6000, 10000):
         _, truth = still(distance, noise=0, blur=0)
         assert truth["visible"]
-        assert 0.05 < truth["coverage_px"] < 3
+        assert truth["coverage_px"] * (distance / 1000) ** 2 == pytest.approx(
+            near["coverage_px"], rel=0.1)
         assert truth["wing_px"] == pytest.approx(Camera().focal * WINGSPAN / distance)
+    coverage = [truth["coverage_px"] for _, truth in render_sequence(
+        ENCOUNTERS["head-on"], frames=20, fps=10.0, start=-10.0, noise=0)]
+    assert np.std(coverage) < 0.1 * np.mean(coverage)
 
 
 def test_truth_geometry_of_a_head_on_encounter():
