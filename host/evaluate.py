@@ -3,36 +3,127 @@
 Scoring rules (``docs/eval.md``):
 
 * Rendered frames: a detection is a *hit* when its centroid lies within ``max(1.5, wing/2 + 1)``
-  px of the rendered target's centroid; any other detection is a *false alarm*.
+  px of the rendered target's centroid; any other detection is a *false alarm*. A target counts
+  towards the detection goals once it has been in view (at 2 px or more) for ``SETTLE_S``: a new
+  target may take that long to confirm.
 * Halmstad clips: a hit when the centroid lies inside a labelled box of that frame (the boxes are
   loose, never IoU); any other detection is a false alarm.
 * AOT frames (downscaled): every detection outside the approximate boxes is a false alarm; the
   boxes are not ground truth, so no detection rate is reported.
+
+The rendered suites (:func:`cases`) are groups of sequences, each measuring some of the goals
+(:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from their start
+to about 300 m), *far* (head-on from 4 km at 10 frames/s: first detection range and time to
+closest approach), *steady* (a target of constant size per wingspan bin, in clear sky, behind
+block compression, in low clouds, beside and in front of medium and high-contrast clouds) and
+*empty* (cloudy skies without a target: false alarms).
 """
 
 import csv
 import json
 import math
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.stats import chi2
 
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
 from .estimate import ThreatEstimator, ownship_of
-from .scene import ENCOUNTERS, WINGSPAN, Camera, render_sequence
+from .scene import ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
 
-__all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
-           "targets", "write_report"]
+__all__ = ["WING_BINS", "Case", "cases", "evaluate_rendered", "evaluate_cases", "evaluate_halmstad",
+           "evaluate_aot", "targets", "write_report"]
 
 WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
-SUITES = {
-    # encounters × cloud levels, camera, frames per encounter
-    "small": (["head-on", "crossing"], ["clear", "medium"], Camera(512, 256, 60.0), 24),
-    "full": (sorted(ENCOUNTERS), ["clear", "low", "medium", "high"], Camera(1024, 512, 60.0), 90),
-}
+#: A new target is given this long (s) to be confirmed before its frames count (issue #18).
+SETTLE_S = 0.5
+#: The steady targets' wingspans, px: one in each bin from 2 px up.
+STEADY_WINGS = (2.5, 4.0, 7.0, 14.0, 28.0)
+#: Their skies: (clouds, what is behind the target, JPEG quality).
+STEADY_SKIES = (("clear", "any", None), ("clear", "any", 60), ("low", "any", None),
+                ("medium", "clear", None), ("medium", "cloud", None),
+                ("high", "clear", None), ("high", "cloud", None))
+
+
+@dataclass(frozen=True)
+class Case:
+    """One rendered sequence of a suite.
+
+    Members
+    -------
+    group : str
+        encounter, far, steady or empty.
+    name : str
+        Unique within the suite, e.g. ``steady/4px/medium-clear``.
+    encounter : Encounter
+    clouds, target_sky : str
+    frames : int
+    fps, start : float
+        Frame rate, and the time of the first frame in the encounter (s).
+    quality : int or None
+        JPEG quality of the block compression, None for none.
+    """
+    group: str
+    name: str
+    encounter: Encounter
+    clouds: str
+    frames: int
+    fps: float
+    start: float = 0.0
+    target_sky: str = "any"
+    quality: int = None
+
+
+def steady_encounter(wing_px, camera, rng):
+    """An intruder at a constant range, so of constant size (``wing_px``), flying beside the own
+    aircraft and drifting slowly (0.3°/s) across the sky, somewhere in the upper view."""
+    distance = camera.focal * WINGSPAN / wing_px
+    half_view = math.degrees(math.atan(camera.width / 2 / camera.focal))
+    azimuth = math.radians(rng.uniform(-0.6, 0.6) * half_view)
+    elevation = math.radians(rng.uniform(1.5, 0.7 * math.degrees(math.atan(
+        camera.height / 2 / camera.focal))))
+    drift = math.radians(0.3) * distance * rng.choice([-1.0, 1.0])
+    return Encounter(f"steady-{wing_px:g}px", own_velocity=(50.0, 0.0, 0.0),
+                     intruder_position=(distance * math.cos(elevation) * math.cos(azimuth),
+                                        distance * math.cos(elevation) * math.sin(azimuth),
+                                        -300.0 - distance * math.sin(elevation)),
+                     intruder_velocity=(50.0, drift * math.cos(azimuth), 0.0))
+
+
+#: No target in view: it flies behind the own aircraft.
+EMPTY = Encounter("empty", intruder_position=(-5000.0, 0.0, -300.0), intruder_velocity=(50.0, 0.0, 0.0))
+
+
+def cases(suite, seed=0):
+    """The rendered sequences of ``suite`` (``small`` or ``full``) and its camera."""
+    rng = np.random.default_rng(seed)
+    small = suite == "small"
+    camera = Camera(512, 256, 60.0) if small else Camera(1024, 512, 60.0)
+    encounters = ["head-on", "crossing"] if small else sorted(ENCOUNTERS)
+    levels = ["clear", "medium"] if small else ["clear", "low", "medium", "high"]
+    count = 24 if small else 90
+    # A sweep from each encounter's start to about 300 m, whatever the closing speed.
+    result = [Case("encounter", f"{name}/{level}", ENCOUNTERS[name], level, count, count / 27.0)
+              for name in encounters for level in levels]
+    if not small:
+        # Head-on from 4 km to 300 m at 10 frames/s.
+        result += [Case("far", f"head-on-4km/{level}", ENCOUNTERS["head-on"], level, 370, 10.0,
+                        start=-10.0) for level in levels]
+    wings = (4.0, 14.0) if small else STEADY_WINGS
+    skies = (("clear", "any", None), ("medium", "clear", None)) if small else STEADY_SKIES
+    result += [Case("steady", f"steady/{wing:g}px/{clouds}-{behind}" + (f"-q{quality}" if quality else ""),
+                    steady_encounter(wing, camera, rng), clouds, 12 if small else 40, 10.0,
+                    target_sky=behind, quality=quality)
+               for wing in wings for clouds, behind, quality in skies]
+    empty = [("high", 1, 24)] if small else [("high", 12, 150), ("medium", 8, 150)]
+    result += [Case("empty", f"empty/{level}/{n}", EMPTY, level, frames, 10.0)
+               for level, sequences, frames in empty for n in range(sequences)]
+    return result, camera
 
 
 def _bin_name(low, high):
@@ -76,34 +167,54 @@ def _detection_range(frames, bin_m=250.0):
     return farthest
 
 
+def case_seed(case, seed):
+    """The render seed of ``case`` in a suite of ``seed``."""
+    return (seed << 32) + zlib.crc32(case.name.encode())
+
+
 def evaluate_rendered(suite="small", seed=0, detector=System):
-    """Render the suite's encounters, run the detector (a fresh ``detector()`` per sequence:
+    """Render the suite's sequences, run the detector (a fresh ``detector()`` per sequence:
     the golden system by default), score every frame."""
-    encounters, clouds, camera, count = SUITES[suite]
-    per_frame, cases = [], {}
-    for name in encounters:
-        for level in clouds:
-            system = detector()
-            fps = count / 27.0
-            threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
-            frames = []
-            # A sweep from the encounter's start to about 300 m, whatever the closing speed.
-            for n, (image, truth) in enumerate(render_sequence(
-                    ENCOUNTERS[name], camera, frames=count, fps=fps, clouds=level, seed=seed)):
-                # The horizon row and the own ship's motion stand for what the INS reports.
-                record = system.step(image, truth["horizon_row"]).as_json()
-                estimate = threat.step(record, ownship_of(truth))
-                frame = _score_rendered(record, truth, name, level)
-                frame["threat"] = _score_threat(estimate, truth)
-                if truth["visible"]:
-                    frame["crop"] = _crop(image, truth["x"], truth["y"])
-                frames.append(frame)
-            cases[f"{name}/{level}"] = _summary(frames, camera.focal) | {
-                "threat": _threat_summary(frames)}
-            per_frame += frames
-    return {"suite": suite, "camera": {"width": camera.width, "height": camera.height,
-                                       "hfov": camera.hfov},
-            "overall": _summary(per_frame, camera.focal), "cases": cases}, per_frame
+    suite_cases, camera = cases(suite, seed)
+    report, per_frame = evaluate_cases(suite_cases, camera, seed, detector)
+    return {"suite": suite} | report, per_frame
+
+
+def evaluate_cases(suite_cases, camera, seed=0, detector=System):
+    """:func:`evaluate_rendered` on a list of :class:`Case`, each rendered with a seed made of
+    ``seed`` and its name (the same frames in any list)."""
+    per_frame, summaries = [], {}
+    for case in suite_cases:
+        system = detector()
+        threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), case.fps)
+        frames, settle_from = [], None
+        for image, truth in render_sequence(case.encounter, camera, case.frames, case.fps,
+                                            case.clouds, case_seed(case, seed), start=case.start,
+                                            target_sky=case.target_sky, quality=case.quality):
+            # The horizon row and the own ship's motion stand for what the INS reports.
+            record = system.step(image, truth["horizon_row"]).as_json()
+            frame = _score_rendered(record, truth, case.name.rsplit("/", 1)[0], case.clouds)
+            if truth["visible"] and truth["wing_px"] >= 2 and settle_from is None:
+                settle_from = truth["t"]
+            frame.update(group=case.group, case=case.name, target_sky=case.target_sky, t=truth["t"],
+                         background=truth["background"],
+                         settled=settle_from is not None and truth["visible"]
+                         and truth["t"] >= settle_from + SETTLE_S)
+            if case.group in ("encounter", "far"):
+                frame["threat"] = _score_threat(threat.step(record, ownship_of(truth)), truth)
+            if truth["visible"]:
+                frame["crop"] = _crop(image, truth["x"], truth["y"])
+            frames.append(frame)
+        summaries[case.name] = _summary(frames, camera.focal)
+        if case.group in ("encounter", "far"):
+            summaries[case.name]["threat"] = _threat_summary(frames)
+        per_frame += frames
+    groups = {group: _summary([f for f in per_frame if f["group"] == group], camera.focal)
+              for group in dict.fromkeys(case.group for case in suite_cases)}
+    return {"seed": seed,
+            "camera": {"width": camera.width, "height": camera.height, "hfov": camera.hfov},
+            "overall": _summary(per_frame, camera.focal), "groups": groups,
+            "cases": summaries}, per_frame
 
 
 def _score_threat(estimate, truth):
@@ -269,49 +380,77 @@ def evaluate_aot(aot_dir, downscale=6, detector=System):
             "per_still": results}
 
 
-def targets(rendered, rendered_frames, halmstad=None):
-    """The evaluation issue's goals beside what was reached, each with ``met``.
+def _poisson_upper(count, frames, confidence=0.95):
+    """One-sided upper confidence bound of a rate per frame from ``count`` events in ``frames``."""
+    return float(chi2.ppf(confidence, 2 * count + 2) / 2 / frames)
 
-    Goals: >= 95 % of frames detected for wingspans >= 2 px in clear, low and medium clouds at
-    <= 1 false alarm per 1000 frames; centroid RMS <= 0.15 px at 1 km (hits at 750-1250 m);
-    >= 90 % of labelled real frames at <= 0.01 false alarms per frame; tracking in high clouds;
-    and from the estimation issue, time to closest approach within 10 % 5 s after track start.
+
+def targets(rendered, rendered_frames, halmstad=None):
+    """The goals of issue #18 beside what was reached, each with ``met``.
+
+    A goal whose frames the suite does not hold is ``measured: false`` and ``met: null``. The
+    false-alarm goal is ``met`` only when the 95 % upper bound of the rate is within it (enough
+    frames to show it), missed when the rate itself is above it, and ``null`` (not shown) between.
     """
-    def goal(value, limit, at_most):
+    def goal(value, limit, at_most, **details):
         # Unmeasured (the suite has no such frames) is neither met nor missed.
         met = None if value is None else bool(value <= limit if at_most else value >= limit)
         return {"value": value, "goal": limit, "at_most": at_most, "met": met,
-                "measured": value is not None}
+                "measured": value is not None} | details
 
-    calm = [f for f in rendered_frames if f["clouds"] != "high"]
-    visible = [f for f in calm if f["wing_px"] is not None and f["wing_px"] >= 2]
-    near_1km = [f["error_px"] for f in calm if f["hit"] and 750 <= f["range_m"] < 1250]
-    high = [f for f in rendered_frames if f["clouds"] == "high" and f["wing_px"] is not None]
+    def rate(frames):
+        return sum(f["hit"] for f in frames) / len(frames) if frames else None
+
+    settled = [f for f in rendered_frames if f["settled"] and f["wing_px"] >= 2]
+    calm = [f for f in settled if f["clouds"] != "high"]
+    per_bin = {_bin_name(low, high): rate([f for f in calm if low <= f["wing_px"] < high])
+               for low, high in WING_BINS[1:]}
+    measured_bins = [value for value in per_bin.values() if value is not None]
+    high = [f for f in settled if f["clouds"] == "high"]
     result = {
-        "rendered_detection_rate_wing_2px": goal(
-            sum(f["hit"] for f in visible) / len(visible) if visible else None, 0.95, False),
-        "rendered_false_alarms_per_1000_frames": goal(
-            1000 * sum(f["false_alarm"] for f in calm) / len(calm) if calm else None, 1.0, True),
-        "centroid_rms_px_at_1km": goal(
-            float(np.sqrt(np.mean(np.square(near_1km)))) if near_1km else None, 0.15, True),
-        # Every high-cloud render starts in the clouds: this is acquisition there, not only
-        # tracking through them once acquired.
-        "rendered_high_clouds_detection_rate": goal(
-            sum(f["hit"] for f in high) / len(high) if high else None, 0.95, False),
+        "detection_rate_worst_wing_bin_clear_low_medium": goal(
+            min(measured_bins) if measured_bins else None, 0.95, False, per_bin=per_bin),
+        "detection_rate_high_clouds": goal(rate(high), 0.80, False, frames=len(high)),
     }
-    summaries = [case["threat"] for case in rendered["cases"].values()
-                 if case["threat"]["tracked_frames"]]
-    if summaries:
-        errors = [abs(s["tcpa_error_rel_5s_after_start"]) for s in summaries
-                  if s["tcpa_error_rel_5s_after_start"] is not None]
-        # The estimation issue: t_cpa within 10 % within 5 s of track start, on every case.
-        result["tcpa_error_rel_5s_after_track_start_worst"] = goal(
-            max(errors) if errors else None, 0.10, True)
+    far = [f for f in rendered_frames if f["group"] == "far" and f["clouds"] == "clear"]
+    hits = [f for f in far if f["hit"]]
+    result["head_on_first_detection_range_m"] = goal(
+        (hits[0]["range_m"] if hits else 0.0) if far else None, 3000.0, False)
+    alarms = sum(f["false_alarm"] for f in rendered_frames)
+    frames = len(rendered_frames)
+    alarm_goal = goal(alarms / frames if frames else None, 1e-4, True, frames=frames,
+                      false_alarms=alarms,
+                      upper_95=_poisson_upper(alarms, frames) if frames else None)
+    if alarm_goal["met"]:
+        # A rate of 0 in too few frames shows nothing: the bound must be within the goal.
+        alarm_goal["met"] = alarm_goal["upper_95"] <= 1e-4 or None
+    result["false_alarms_per_rendered_frame"] = alarm_goal
     if halmstad is not None:
         result["real_detection_rate"] = goal(halmstad["overall"]["detection_rate"], 0.9, False)
         result["real_false_alarms_per_frame"] = goal(
             halmstad["overall"]["false_alarms_per_frame"], 0.01, True)
+    centred = [f["error_px"] for f in rendered_frames
+               if f["hit"] and f["clouds"] != "high" and 8 <= f["wing_px"] < 15]
+    result["centroid_rms_px_wing_8_15px"] = goal(
+        float(np.sqrt(np.mean(np.square(centred)))) if centred else None, 0.15, True,
+        hits=len(centred))
+    result["tcpa_within_10pct_from_5s_after_first_detection"] = goal(
+        _tcpa_share(far, within=0.10, after_s=5.0) if far else None, 0.90, False)
     return result
+
+
+def _tcpa_share(frames, within, after_s):
+    """The share of frames from ``after_s`` after the first detection on whose time to closest
+    approach is estimated within ``within`` (relative); frames without an estimate miss. 0 when
+    nothing is detected."""
+    detected = [f for f in frames if f["hit"]]
+    if not detected:
+        return 0.0
+    later = [f["threat"] for f in frames
+             if f["t"] >= detected[0]["t"] + after_s and f["threat"]["tcpa_s"] > 1]
+    good = [f for f in later if f["estimate"]["tcpa_s"] is not None
+            and abs(f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1) <= within]
+    return len(good) / len(later) if later else None
 
 
 def write_report(out_dir, report, rendered_frames):
@@ -330,6 +469,8 @@ def write_report(out_dir, report, rendered_frames):
     # Crops around the rendered target: hits, and visible targets that were missed.
     _montage([f["crop"] for f in visible if f["hit"]][:32], out_dir / "hits.png")
     _montage([f["crop"] for f in visible if not f["hit"]][:32], out_dir / "misses.png")
+    # Against range: the sweeps (the steady and empty sequences hold one range or none).
+    rendered_frames = [f for f in rendered_frames if f["group"] in ("encounter", "far")]
     figure, (rate_axes, error_axes) = plt.subplots(1, 2, figsize=(11, 4))
     for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
         frames = sorted((f for f in rendered_frames if (f["encounter"], f["clouds"]) == case),

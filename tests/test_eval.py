@@ -17,20 +17,26 @@ AOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "aot"
 def test_small_eval_writes_report_and_plots(tmp_path):
     assert main(["eval", "--suite", "small", "--out", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "report.json").read_text())
-    rendered = report["rendered"]["overall"]
-    assert rendered["frames"] == 96 and rendered["visible_frames"] > 0
-    assert 0 <= rendered["false_alarms_per_frame"] <= 1
-    assert set(report["rendered"]["cases"]) == {"head-on/clear", "head-on/medium",
-                                                "crossing/clear", "crossing/medium"}
+    rendered = report["rendered"]
+    assert rendered["overall"]["frames"] == 96 + 48 + 24 and rendered["overall"]["visible_frames"] > 0
+    assert 0 <= rendered["overall"]["false_alarms_per_frame"] <= 1
+    assert set(rendered["groups"]) == {"encounter", "steady", "empty"}
+    assert {"head-on/clear", "crossing/medium", "steady/4px/clear-any", "steady/14px/medium-clear",
+            "empty/high/0"} <= set(rendered["cases"])
     goals = report["targets"]
-    assert {"rendered_detection_rate_wing_2px", "centroid_rms_px_at_1km"} <= set(goals)
-    # The small suite renders no high clouds: that goal is not measured, neither met nor missed.
-    assert goals["rendered_high_clouds_detection_rate"] == {
-        "value": None, "goal": 0.95, "at_most": False, "met": None, "measured": False}
-    assert all(isinstance(goal["met"], bool) for goal in goals.values() if goal["measured"])
+    assert {"detection_rate_worst_wing_bin_clear_low_medium", "centroid_rms_px_wing_8_15px",
+            "false_alarms_per_rendered_frame"} <= set(goals)
+    # The small suite renders no steady target in high clouds and no far head-on: those goals
+    # are not measured, neither met nor missed.
+    for name in ("detection_rate_high_clouds", "head_on_first_detection_range_m",
+                 "tcpa_within_10pct_from_5s_after_first_detection"):
+        assert goals[name]["measured"] is False and goals[name]["met"] is None, name
+    assert goals["detection_rate_worst_wing_bin_clear_low_medium"]["measured"]
+    # 168 frames cannot show 1e-4 false alarms per frame, whatever the detector does.
+    assert goals["false_alarms_per_rendered_frame"]["met"] in (None, False)
     assert (tmp_path / "detection_vs_range.png").stat().st_size > 0
     assert (tmp_path / "threat_vs_time.png").stat().st_size > 0
-    threat = report["rendered"]["cases"]["crossing/clear"]["threat"]
+    threat = rendered["cases"]["crossing/clear"]["threat"]
     assert threat["alert_expected"] and {"tracked_frames", "first_alert_tcpa_s"} <= set(threat)
     assert (tmp_path / "misses.png").stat().st_size > 0 or (tmp_path / "hits.png").stat().st_size > 0
 
