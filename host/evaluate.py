@@ -10,8 +10,14 @@ Scoring rules (``docs/eval.md``):
   loose, never IoU); any other detection is a false alarm.
 * AOT frames (downscaled): every detection outside the approximate boxes is a false alarm; the
   boxes are not ground truth, so no detection rate is reported.
+* AOT flights with their ground truth: AOT's own matching rule (:mod:`lanner.host.metrics`).
 
-The rendered suites (:func:`cases`) are groups of sequences, each measuring some of the goals
+Each data set's work comes as independent units, one per frame sequence (``*_units`` lists them,
+``render_case``, ``halmstad_clip`` and ``aot_flight`` run one), merged in the units' order
+(``merge_*``), so that :mod:`lanner.host.engine` can run them anywhere; ``evaluate_*`` run them
+here, one after another.
+
+The rendered suites (:func:`cases`) are groups of sequences (each one unit), each measuring some of the goals
 (:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from their start
 to about 300 m), *far* (head-on from 4 km at 10 frames/s: first detection range and time to
 closest approach), *steady* (a target of constant size per wingspan bin, in clear sky, behind
@@ -19,11 +25,11 @@ block compression, in low clouds, beside and in front of medium and high-contras
 *empty* (cloudy skies without a target: false alarms).
 """
 
-import csv
+import itertools
 import json
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
@@ -33,13 +39,19 @@ from scipy.stats import chi2
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
+from .datasets import (aot_flights, check_aot_frames, halmstad_clips, open_clip, read_aot_frame,
+                       read_labels)
 from .estimate import ThreatEstimator, ownship_of
-from .scene import ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
+from .metrics import aot_match, detection_box
+from .scene import CLOUDS, ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
 
-__all__ = ["WING_BINS", "Case", "cases", "evaluate_rendered", "evaluate_cases", "evaluate_halmstad",
-           "evaluate_aot", "targets", "write_report"]
+__all__ = ["WING_BINS", "Case", "cases", "sweep", "case_unit", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
+           "targets", "write_report", "rendered_units", "render_case", "merge_rendered",
+           "halmstad_units", "halmstad_clip", "merge_clips", "aot_units", "aot_flight"]
 
 WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
+#: Each suite's camera.
+SUITE_CAMERAS = {"small": Camera(512, 256, 60.0), "full": Camera(1024, 512, 60.0)}
 #: A new target is given this long (s) to be confirmed before its frames count (issue #18).
 SETTLE_S = 0.5
 #: The steady targets' wingspans, px: one in each bin from 2 px up.
@@ -99,17 +111,24 @@ def steady_encounter(wing_px, camera, rng):
 EMPTY = Encounter("empty", intruder_position=(-5000.0, 0.0, -300.0), intruder_velocity=(50.0, 0.0, 0.0))
 
 
+def sweep(encounter, clouds, frames):
+    """The *encounter* case of a named encounter: ``frames`` from its start to about 300 m,
+    whatever the closing speed."""
+    return Case("encounter", f"{encounter}/{clouds}", ENCOUNTERS[encounter], clouds, frames,
+                frames / 27.0)
+
+
 def cases(suite, seed=0):
     """The rendered sequences of ``suite`` (``small`` or ``full``) and its camera."""
+    if suite not in SUITE_CAMERAS:
+        raise ValueError(f"suite must be one of {', '.join(SUITE_CAMERAS)}, not {suite!r}")
     rng = np.random.default_rng(seed)
     small = suite == "small"
-    camera = Camera(512, 256, 60.0) if small else Camera(1024, 512, 60.0)
+    camera = SUITE_CAMERAS[suite]
     encounters = ["head-on", "crossing"] if small else sorted(ENCOUNTERS)
     levels = ["clear", "medium"] if small else ["clear", "low", "medium", "high"]
     count = 24 if small else 90
-    # A sweep from each encounter's start to about 300 m, whatever the closing speed.
-    result = [Case("encounter", f"{name}/{level}", ENCOUNTERS[name], level, count, count / 27.0)
-              for name in encounters for level in levels]
+    result = [sweep(name, level, count) for name in encounters for level in levels]
     if not small:
         # Head-on from 4 km to 300 m at 10 frames/s.
         result += [Case("far", f"head-on-4km/{level}", ENCOUNTERS["head-on"], level, 370, 10.0,
@@ -168,53 +187,87 @@ def _detection_range(frames, bin_m=250.0):
 
 
 def case_seed(case, seed):
-    """The render seed of ``case`` in a suite of ``seed``."""
+    """The render seed of ``case`` in a suite of ``seed``: the same frames in any list of cases."""
     return (seed << 32) + zlib.crc32(case.name.encode())
 
 
-def evaluate_rendered(suite="small", seed=0, detector=System):
-    """Render the suite's sequences, run the detector (a fresh ``detector()`` per sequence:
-    the golden system by default), score every frame."""
+def rendered_units(suite="small", seed=0):
+    """The suite's independent units, one per :class:`Case`: (case name, keyword arguments of
+    :func:`render_case`, JSON-ready)."""
     suite_cases, camera = cases(suite, seed)
-    report, per_frame = evaluate_cases(suite_cases, camera, seed, detector)
-    return {"suite": suite} | report, per_frame
+    return [(case.name, case_unit(case, camera, seed)) for case in suite_cases]
 
 
-def evaluate_cases(suite_cases, camera, seed=0, detector=System):
-    """:func:`evaluate_rendered` on a list of :class:`Case`, each rendered with a seed made of
-    ``seed`` and its name (the same frames in any list)."""
+def case_unit(case, camera, seed):
+    """The keyword arguments of :func:`render_case` for ``case``, JSON-ready."""
+    return {"case": asdict(case), "camera": asdict(camera), "seed": seed}
+
+
+def _case(spec):
+    """A :class:`Case` from its ``asdict`` (tuples may have come back from JSON as lists)."""
+    encounter = {key: tuple(value) if isinstance(value, list) else value
+                 for key, value in spec["encounter"].items()}
+    return Case(**spec | {"encounter": Encounter(**encounter)})
+
+
+def render_case(case, camera, seed, crops=32, detector=System):
+    """One case (``asdict`` of a :class:`Case`) rendered with the ``camera`` (``asdict`` of a
+    :class:`~lanner.host.scene.Camera`), run through the detector (a fresh ``detector()``: the
+    golden system by default) and scored frame by frame: ``{"fps", "frames"}``. Only the first
+    ``crops`` hits and misses keep a crop (the report's montages show no more)."""
+    case, camera = _case(case), Camera(**camera)
+    system = detector()
+    threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), case.fps)
+    sweep = case.group in ("encounter", "far")
+    frames, kept, settle_from = [], {True: 0, False: 0}, None
+    for image, truth in render_sequence(case.encounter, camera, case.frames, case.fps,
+                                        case.clouds, case_seed(case, seed), start=case.start,
+                                        target_sky=case.target_sky, quality=case.quality):
+        # The horizon row and the own ship's motion stand for what the INS reports.
+        record = system.step(image, truth["horizon_row"]).as_json()
+        frame = _score_rendered(record, truth, case.name.rsplit("/", 1)[0], case.clouds)
+        if truth["visible"] and truth["wing_px"] >= 2 and settle_from is None:
+            settle_from = truth["t"]
+        frame.update(group=case.group, case=case.name, target_sky=case.target_sky, t=truth["t"],
+                     background=truth["background"],
+                     settled=settle_from is not None and truth["visible"]
+                     and truth["t"] >= settle_from + SETTLE_S)
+        if sweep:
+            frame["threat"] = _score_threat(threat.step(record, ownship_of(truth)), truth)
+        if truth["visible"] and kept[frame["hit"]] < crops:
+            frame["crop"] = _crop(image, truth["x"], truth["y"])
+            kept[frame["hit"]] += 1
+        frames.append(frame)
+    return {"fps": case.fps, "frames": frames}
+
+
+def merge_rendered(suite, results):
+    """The suite's report and frames from its cases' :func:`render_case` results
+    ({case name: result}, in the order of :func:`rendered_units`)."""
+    camera = SUITE_CAMERAS[suite]
     per_frame, summaries = [], {}
-    for case in suite_cases:
-        system = detector()
-        threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), case.fps)
-        frames, settle_from = [], None
-        for image, truth in render_sequence(case.encounter, camera, case.frames, case.fps,
-                                            case.clouds, case_seed(case, seed), start=case.start,
-                                            target_sky=case.target_sky, quality=case.quality):
-            # The horizon row and the own ship's motion stand for what the INS reports.
-            record = system.step(image, truth["horizon_row"]).as_json()
-            frame = _score_rendered(record, truth, case.name.rsplit("/", 1)[0], case.clouds)
-            if truth["visible"] and truth["wing_px"] >= 2 and settle_from is None:
-                settle_from = truth["t"]
-            frame.update(group=case.group, case=case.name, target_sky=case.target_sky, t=truth["t"],
-                         background=truth["background"],
-                         settled=settle_from is not None and truth["visible"]
-                         and truth["t"] >= settle_from + SETTLE_S)
-            if case.group in ("encounter", "far"):
-                frame["threat"] = _score_threat(threat.step(record, ownship_of(truth)), truth)
-            if truth["visible"]:
-                frame["crop"] = _crop(image, truth["x"], truth["y"])
-            frames.append(frame)
-        summaries[case.name] = _summary(frames, camera.focal)
-        if case.group in ("encounter", "far"):
-            summaries[case.name]["threat"] = _threat_summary(frames)
+    for name, result in results.items():
+        frames = result["frames"]
+        for frame in frames:
+            if "crop" in frame:
+                frame["crop"] = np.asarray(frame["crop"], np.uint8)
+        summaries[name] = _summary(frames, camera.focal)
+        if frames and "threat" in frames[0]:
+            summaries[name]["threat"] = _threat_summary(frames)
         per_frame += frames
     groups = {group: _summary([f for f in per_frame if f["group"] == group], camera.focal)
-              for group in dict.fromkeys(case.group for case in suite_cases)}
-    return {"seed": seed,
+              for group in dict.fromkeys(f["group"] for f in per_frame)}
+    return {"suite": suite,
             "camera": {"width": camera.width, "height": camera.height, "hfov": camera.hfov},
             "overall": _summary(per_frame, camera.focal), "groups": groups,
             "cases": summaries}, per_frame
+
+
+def evaluate_rendered(suite="small", seed=0, detector=System):
+    """Render the suite's cases, run the detector (a fresh ``detector()`` per case), score every
+    frame (here, serially)."""
+    return merge_rendered(suite, {name: render_case(**kwargs, detector=detector)
+                                  for name, kwargs in rendered_units(suite, seed)})
 
 
 def _score_threat(estimate, truth):
@@ -266,24 +319,37 @@ def _crop(image, x, y, half=16):
     return padded[y - half:y + half, x - half:x + half]
 
 
-def _montage(crops, path, columns=8, scale=3):
-    if not crops:
+def _tile_label(frame):
+    """The two lines under a montage tile: the case, and the frame with its range."""
+    range_text = f", {frame['range_m'] / 1000:.2f} km" if frame.get("range_m") is not None else ""
+    return f"{frame['encounter']}/{frame['clouds']}", f"frame {frame['frame']}{range_text}"
+
+
+def _montage(frames, path, columns=8, scale=4):
+    """The crops of ``frames`` side by side, each labelled with its case, frame and range."""
+    if not frames:
         return
-    rows = -(-len(crops) // columns)
-    size = crops[0].shape[0]
-    sheet = np.full((rows * (size + 2), columns * (size + 2)), 255, np.uint8)
-    for n, crop in enumerate(crops):
+    rows = -(-len(frames) // columns)
+    size = frames[0]["crop"].shape[0] * scale
+    band, gap = 26, 4                       # label lines under each tile, px
+    tile_w, tile_h = size + gap, size + band + gap
+    sheet = np.full((rows * tile_h, columns * tile_w), 255, np.uint8)
+    for n, frame in enumerate(frames):
         r, c = divmod(n, columns)
-        sheet[r * (size + 2):r * (size + 2) + size, c * (size + 2):c * (size + 2) + size] = crop
-    cv2.imwrite(str(path), cv2.resize(sheet, None, fx=scale, fy=scale,
-                                      interpolation=cv2.INTER_NEAREST))
+        x, y = c * tile_w, r * tile_h
+        sheet[y:y + size, x:x + size] = cv2.resize(frame["crop"], None, fx=scale, fy=scale,
+                                                   interpolation=cv2.INTER_NEAREST)
+        for line, text in enumerate(_tile_label(frame)):
+            cv2.putText(sheet, text, (x + 1, y + size + 10 + 11 * line), cv2.FONT_HERSHEY_PLAIN,
+                        0.75, 0, 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), sheet)
 
 
 def _score_rendered(record, truth, encounter, clouds):
     frame = {"encounter": encounter, "clouds": clouds, "frame": truth["frame"],
              "range_m": truth["range_m"], "wing_px": truth["wing_px"] if truth["visible"] else None,
              "hit": False, "false_alarm": False, "x": record["x"], "y": record["y"],
-             "truth_x": truth["x"], "truth_y": truth["y"]}
+             "truth_x": truth["x"], "truth_y": truth["y"], "status": record["status"]}
     if record["detected"]:
         if truth["visible"]:
             error = math.hypot(record["x"] - truth["x"], record["y"] - truth["y"])
@@ -294,39 +360,82 @@ def _score_rendered(record, truth, encounter, clouds):
     return frame
 
 
-def _labels(path):
-    boxes = {}
-    with open(path) as file:
-        for row in csv.DictReader(file):
-            boxes.setdefault(int(row["frame"]), []).append(
-                tuple(float(row[k]) for k in ("x", "y", "width", "height")))
-    return boxes
+def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPLANE_*.mp4"):
+    """The clips of a Halmstad folder (a path or fsspec URL) as independent units: (clip name,
+    keyword arguments of :func:`halmstad_clip`)."""
+    return [(clip.name, {"video": clip.video, "labels": clip.labels,
+                         "frames_per_clip": frames_per_clip})
+            for clip in halmstad_clips(clips_dir, pattern)[:limit]]
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, detector=System):
-    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes."""
-    clips = sorted(Path(clips_dir).glob("V_AIRPLANE_*.mp4"))[:limit]
-    per_frame, cases = [], {}
-    for clip in clips:
-        boxes = _labels(clip.with_name(clip.stem + "_LABELS.csv"))
-        capture = cv2.VideoCapture(str(clip))
-        system, frames, n = detector(), [], 0
-        while frames_per_clip is None or n < frames_per_clip:
-            ok, image = capture.read()
-            if not ok:
-                break
+def halmstad_clip(video, labels, frames_per_clip=None, detector=System):
+    """One clip through the detector (the golden system by default), each frame scored
+    against its labelled boxes:
+    ``{"fps", "frames"}``; :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
+    boxes = read_labels(labels)
+    name = video.rstrip("/").rsplit("/", 1)[-1].rsplit(".", 1)[0]
+    system, frames = detector(), []
+    with open_clip(video) as (fps, images):
+        fps = fps or 30.0           # Halmstad's rate, for a video that does not say
+        for n, image in enumerate(itertools.islice(images, frames_per_clip)):
             record = system.step(image).as_json()
             inside = record["detected"] and any(
                 x - 1 <= record["x"] <= x + w + 1 and y - 1 <= record["y"] <= y + h + 1
                 for x, y, w, h in boxes.get(n, []))
-            frames.append({"clip": clip.stem, "frame": n, "labelled": n in boxes,
+            frames.append({"clip": name, "frame": n, "labelled": n in boxes,
                            "wing_px": 1.0 if n in boxes else None, "range_m": None,
-                           "hit": bool(inside), "false_alarm": record["detected"] and not inside})
-            n += 1
-        capture.release()
-        cases[clip.stem] = _clip_summary(frames)
-        per_frame += frames
-    return {"clips": len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
+                           "hit": bool(inside), "false_alarm": record["detected"] and not inside,
+                           "status": record["status"]})
+    return {"fps": fps, "frames": frames}
+
+
+def merge_clips(clips, what="clips"):
+    """The report and frames from clips' (or flights') results ({name: ``{"fps", "frames"}``}):
+    per clip and overall, the labelled frames detected and the false alarms per frame."""
+    per_frame, cases = [], {}
+    for name, result in clips.items():
+        cases[name] = _clip_summary(result["frames"])
+        per_frame += result["frames"]
+    return {what: len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
+
+
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, detector=System):
+    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes (here,
+    serially)."""
+    return merge_clips({name: halmstad_clip(**kwargs, detector=detector) for name, kwargs in
+                        halmstad_units(clips_dir, limit, frames_per_clip)})
+
+
+def aot_units(root, downscale=1):
+    """The flights of an AOT root (a path or fsspec URL) as independent units: (flight, keyword
+    arguments of :func:`aot_flight`)."""
+    return [(flight, {"root": str(root), "flight": flight, "fps": data["fps"],
+                      "frames": data["frames"], "downscale": downscale})
+            for flight, data in aot_flights(root).items()]
+
+
+def aot_flight(root, flight, fps, frames, downscale=1):
+    """One AOT flight's frames, in frame order, through the golden system; each detection matched
+    to the frame's boxes under AOT's rule (:func:`~lanner.host.metrics.aot_match`):
+    ``{"fps", "frames"}``. A frame is labelled when it holds an object, a hit when one matches."""
+    check_aot_frames(root, flight, frames)
+    system, scored = System(), []
+    for number, image, targets in frames:
+        gray = read_aot_frame(root, image)
+        height, width = gray.shape
+        if downscale > 1:
+            gray = cv2.resize(gray, (max(1, width // downscale), max(1, height // downscale)),
+                              interpolation=cv2.INTER_AREA)
+        sx, sy = gray.shape[1] / width, gray.shape[0] / height
+        record = system.step(gray).as_json()
+        hits, false_alarm = aot_match(detection_box(record), [
+            (left * sx, top * sy, w * sx, h * sy) for _, (left, top, w, h), _, _ in targets])
+        scored.append({"flight": flight, "frame": number, "labelled": bool(targets),
+                       "hit": any(hits), "false_alarm": false_alarm, "status": record["status"],
+                       "x": record["x"], "y": record["y"],
+                       "targets": [{"id": name, "range_m": range_m, "hit": hit}
+                                   for (name, _, range_m, _), hit in zip(targets, hits)]})
+    return {"fps": fps, "frames": scored}
 
 
 def _clip_summary(frames):
@@ -425,10 +534,10 @@ def targets(rendered, rendered_frames, halmstad=None):
         # A rate of 0 in too few frames shows nothing: the bound must be within the goal.
         alarm_goal["met"] = alarm_goal["upper_95"] <= 1e-4 or None
     result["false_alarms_per_rendered_frame"] = alarm_goal
-    if halmstad is not None:
-        result["real_detection_rate"] = goal(halmstad["overall"]["detection_rate"], 0.9, False)
-        result["real_false_alarms_per_frame"] = goal(
-            halmstad["overall"]["false_alarms_per_frame"], 0.01, True)
+    # The Halmstad dev clips (``halmstad``: their report, None when they were not run).
+    real = halmstad["overall"] if halmstad is not None else {}
+    result["real_detection_rate"] = goal(real.get("detection_rate"), 0.9, False)
+    result["real_false_alarms_per_frame"] = goal(real.get("false_alarms_per_frame"), 0.01, True)
     centred = [f["error_px"] for f in rendered_frames
                if f["hit"] and f["clouds"] != "high" and 8 <= f["wing_px"] < 15]
     result["centroid_rms_px_wing_8_15px"] = goal(
@@ -462,52 +571,83 @@ def write_report(out_dir, report, rendered_frames):
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out_dir / "report.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     if not rendered_frames:
         return
     visible = [f for f in rendered_frames if "crop" in f]
     # Crops around the rendered target: hits, and visible targets that were missed.
-    _montage([f["crop"] for f in visible if f["hit"]][:32], out_dir / "hits.png")
-    _montage([f["crop"] for f in visible if not f["hit"]][:32], out_dir / "misses.png")
-    # Against range: the sweeps (the steady and empty sequences hold one range or none).
+    _montage([f for f in visible if f["hit"]][:32], out_dir / "hits.png")
+    _montage([f for f in visible if not f["hit"]][:32], out_dir / "misses.png")
+    # Against range: the sweeps (the steady and empty cases hold one range or none).
     rendered_frames = [f for f in rendered_frames if f["group"] in ("encounter", "far")]
+    for figure, name in ((detection_figure(plt, rendered_frames), "detection_vs_range.png"),
+                         (threat_figure(plt, rendered_frames), "threat_vs_time.png")):
+        figure.savefig(out_dir / name, dpi=100)
+        plt.close(figure)
+
+
+def _cases(rendered_frames):
+    """(label, frames, style) per rendered case, in order: a colour per encounter and a line
+    style per cloud level, so that cases with equal curves stay visible over each other."""
+    cases = sorted({(f["encounter"], f["clouds"]) for f in rendered_frames})
+    encounters = sorted({encounter for encounter, _ in cases})
+    for encounter, clouds in cases:
+        level = CLOUDS.index(clouds) % 4
+        style = {"color": f"C{encounters.index(encounter) % 10}",
+                 "linestyle": ("-", "--", ":", "-.")[level], "marker": "o+x^"[level]}
+        yield (f"{encounter}/{clouds}",
+               [f for f in rendered_frames if (f["encounter"], f["clouds"]) == (encounter, clouds)],
+               style)
+
+
+def _finish(figure, title, axes):
+    """A title over the figure; each axes' legend naming only the cases drawn on it."""
+    figure.suptitle(title)
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def detection_figure(plt, rendered_frames):
+    """Detection rate (running over 5 frames) and centroid error of hits against range."""
     figure, (rate_axes, error_axes) = plt.subplots(1, 2, figsize=(11, 4))
-    for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
-        frames = sorted((f for f in rendered_frames if (f["encounter"], f["clouds"]) == case),
-                        key=lambda f: f["range_m"])
+    for label, frames, style in _cases(rendered_frames):
+        frames = sorted(frames, key=lambda f: f["range_m"])
         ranges = np.array([f["range_m"] for f in frames])
         hits = np.array([f["hit"] for f in frames], float)
         window = min(5, len(hits))
         rate_axes.plot(ranges, np.convolve(hits, np.ones(window) / window, mode="same"),
-                       label="/".join(case))
+                       label=label, color=style["color"], linestyle=style["linestyle"])
         hit_frames = [f for f in frames if f["hit"]]
-        error_axes.plot([f["range_m"] for f in hit_frames], [f["error_px"] for f in hit_frames],
-                        ".", label="/".join(case))
-    rate_axes.set(xlabel="range (m)", ylabel="detection rate (running, 5 frames)", ylim=(-0.05, 1.05))
-    error_axes.set(xlabel="range (m)", ylabel="centroid error of hits (px)")
-    rate_axes.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(out_dir / "detection_vs_range.png", dpi=100)
-    plt.close(figure)
-    _plot_threat(plt, out_dir, rendered_frames)
+        if hit_frames:
+            error_axes.plot([f["range_m"] for f in hit_frames],
+                            [f["error_px"] for f in hit_frames], label=label, linestyle="none",
+                            color=style["color"], marker=style["marker"], markersize=4)
+    rate_axes.set(title="Detection rate", xlabel="range (m)",
+                  ylabel="detection rate (running, 5 frames)", ylim=(-0.05, 1.05))
+    error_axes.set(title="Centroid error of hits", xlabel="range (m)", ylabel="error (px)")
+    return _finish(figure, "Rendered encounters: detection against range", (rate_axes, error_axes))
 
 
-def _plot_threat(plt, out_dir, rendered_frames):
-    """Range and time-to-CPA errors of the estimates over time, per encounter (clear sky)."""
+def threat_figure(plt, rendered_frames):
+    """Range and time-to-CPA errors of the estimates over time, per case; the errors reach
+    hundreds of per cent at a track's start, so the axes are linear to ±10 %, logarithmic
+    beyond, and hold all of it."""
     figure, (range_axes, tcpa_axes) = plt.subplots(1, 2, figsize=(11, 4))
-    for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
-        threat = [f["threat"] for f in rendered_frames if (f["encounter"], f["clouds"]) == case
-                  and f["threat"]["estimate"]["range_m"] is not None]
-        if not threat:
-            continue
-        t = [f["t"] for f in threat]
-        range_axes.plot(t, [100 * (f["estimate"]["range_m"] / f["range_m"] - 1) for f in threat],
-                        label="/".join(case))
-        tcpa_axes.plot(t, [100 * (f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1)
-                           if f["tcpa_s"] > 1 else np.nan for f in threat], label="/".join(case))
-    range_axes.set(xlabel="time (s)", ylabel="range error (%)", ylim=(-60, 60))
-    tcpa_axes.set(xlabel="time (s)", ylabel="time to closest approach error (%)", ylim=(-60, 60))
-    range_axes.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(out_dir / "threat_vs_time.png", dpi=100)
-    plt.close(figure)
+    for label, frames, style in _cases(rendered_frames):
+        threat = [f["threat"] for f in frames if f["threat"]["estimate"]["range_m"] is not None]
+        t = np.array([f["t"] for f in threat])
+        range_error = [100 * (f["estimate"]["range_m"] / f["range_m"] - 1) for f in threat]
+        tcpa_error = [100 * (f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1) if f["tcpa_s"] > 1
+                      else np.nan for f in threat]
+        for axes, error in ((range_axes, range_error), (tcpa_axes, tcpa_error)):
+            if np.isfinite(error).any():
+                axes.plot(t, error, label=label, markersize=3, **style)
+    for axes, what in ((range_axes, "Range"), (tcpa_axes, "Time to closest approach")):
+        axes.set_yscale("symlog", linthresh=10)
+        axes.axhline(0, color="grey", linewidth=0.5)
+        axes.set(title=f"{what} error of the estimate", xlabel="time (s)", ylabel="error (%)")
+    return _finish(figure, "Rendered encounters: threat estimates against the truth",
+                   (range_axes, tcpa_axes))
