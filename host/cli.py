@@ -334,8 +334,11 @@ def _parser():
     scene.set_defaults(handler=_scene)
     evaluate = commands.add_parser("eval", help="measure the detector on renders and real clips")
     evaluate.add_argument("--suite", choices=["small", "full"], default="small",
-                          help="small (2 encounters x 2 cloud levels, 512x256) or full (4 x 4, "
-                               "1024x512, every real clip) (default: %(default)s)")
+                          help="small (512x256: 2 encounters x 2 cloud levels, 2 steady targets "
+                               "x 2 skies, one empty sky; 2 real clips) or full (1024x512: 4 x 4 "
+                               "encounters, head-on from 4 km, 5 steady target sizes x 7 skies, "
+                               "20 empty skies; every real clip); docs/eval.md (default: "
+                               "%(default)s)")
     evaluate.add_argument("--real", type=Path,
                           help="real data folder with halmstad/ and aot/ (default: ../shared beside "
                                "the checkout, when present and neither --halmstad nor --aot is "
