@@ -1,29 +1,41 @@
-"""The frame protocol on the byte stream between host and device (DESIGN §7, ``docs/protocol.md``).
+"""The frame protocol on the byte stream between host and device (``docs/protocol.md``).
 
 Host → device: packets of a 20-byte header, a payload and a 6-byte trailer. Device → host:
 records of an 8-byte header, a payload and a CRC. Every integer is little-endian. The golden
 device (:mod:`lanner.golden.top`), the host (:mod:`lanner.host.session`) and the gateware top all
-follow this module; it is the one definition of the wire format.
+follow this module; it is the one definition of the wire format, its payloads made from the field
+tables of :mod:`lanner.golden.fields`.
+
+What never changes between protocol versions, so that a host and a device of different versions
+can tell: every packet starts with :data:`MAGIC_PREFIX` and a version byte; a device answers a
+packet of another version with an ERROR record ``BAD_VERSION`` whose detail is its own version;
+the record framing (:data:`RECORD_HEADER`, CRC) and the ERROR payload stay as they are.
 """
 
 import binascii
 import enum
 import struct
 
+from . import fields
+from .build import Build, config_from_values, config_values
 from .centroid import Moments
-from .kalman import Params, Prediction
+from .kalman import Prediction
 from .roi import Window
-from .system import Config, Record
-from .threshold import Polarity
+from .system import Record
 
-__all__ = ["MAGIC", "END", "HEADER", "TRAILER", "PacketType", "PixelFormat", "RecordType",
-           "Error", "NO_HORIZON", "crc16", "packet", "config_packet", "frame_packet",
-           "reset_packet", "encode_config", "decode_config", "encode_record", "decode_record",
-           "record", "RECORD_HEADER", "ERROR_PAYLOAD", "CONFIG", "RESULT"]
+__all__ = ["VERSION", "MAGIC_PREFIX", "MAGIC", "END", "HEADER", "TRAILER", "PacketType",
+           "PixelFormat", "RecordType", "Error", "NO_HORIZON", "NO_SEQ", "crc16", "packet",
+           "config_packet", "frame_packet", "reset_packet", "info_packet", "encode_config",
+           "decode_config", "encode_record", "decode_record", "encode_info", "decode_info",
+           "record", "split_records", "RecordError", "RECORD_HEADER", "ERROR_PAYLOAD", "CONFIG",
+           "RESULT", "INFO"]
 
-MAGIC = b"LNR\x01"          # starts every host → device packet (protocol version 1)
-END = b"LNRE"               # starts every trailer
+VERSION = 2                 # of this protocol: in the magic and in the INFO record
+MAGIC_PREFIX = b"LNR"       # every packet of every version starts with it and its version byte
+MAGIC = MAGIC_PREFIX + bytes([VERSION])     # starts every host → device packet
+END = b"END\x00"            # starts every trailer (not with the prefix: it is no packet's magic)
 NO_HORIZON = -32768         # header horizon field: no attitude data, the sky limit is estimated
+NO_SEQ = 0xFFFF             # the seq of an error record not about one packet
 
 # magic, type, format, seq, width, height, horizon, length, crc
 HEADER = struct.Struct("<4sBBHHHhIH")
@@ -36,6 +48,7 @@ class PacketType(enum.IntEnum):
     CONFIG = 1
     FRAME = 2
     RESET = 3
+    INFO = 4                # asks for the INFO record
 
 
 class PixelFormat(enum.IntEnum):
@@ -51,6 +64,7 @@ class RecordType(bytes, enum.Enum):
     RESULT = b"LNRR"        # one per accepted frame
     ACK = b"LNRA"           # a configuration or reset was applied
     ERROR = b"LNRX"         # a packet was rejected or bytes were skipped
+    INFO = b"LNRI"          # the device's protocol version and build, asked for by INFO
 
 
 class Error(enum.IntEnum):
@@ -63,6 +77,7 @@ class Error(enum.IntEnum):
     BAD_FORMAT = 6
     BAD_TRAILER = 7         # trailer magic or payload CRC wrong: the packet left no trace
     BAD_CONFIG = 8          # configuration values out of range: not applied
+    BAD_VERSION = 9         # a packet of another protocol version (detail: the device's)
 
 
 def crc16(data, crc=0xFFFF):
@@ -78,29 +93,34 @@ def packet(kind, payload=b"", seq=0, width=0, height=0, horizon=NO_HORIZON,
     return head + struct.pack("<H", crc16(head)) + payload + TRAILER.pack(END, crc16(payload))
 
 
-CONFIG = struct.Struct("<BhBBhBBBHBBBBIIIIIB")     # the fields of Config, in order
+CONFIG = struct.Struct(fields.struct_format(fields.CONFIG_FIELDS))
+RESULT = struct.Struct(fields.struct_format(fields.RESULT_FIELDS))
+# The INFO payload: the version, the build's sizes, its default configuration.
+INFO = struct.Struct("<B" + fields.struct_format(fields.BUILD_FIELDS)[1:] + CONFIG.format[1:])
 
 
 def encode_config(config):
-    """The configuration payload."""
-    k = config.kalman
+    """The configuration payload of a :class:`~lanner.golden.system.Config`."""
+    values = config_values(config)
     try:
-        return CONFIG.pack(config.k_g, config.c_g, config.polarity, config.k_r, config.c_r,
-                           config.margin, config.max_passes, config.blob_max, config.blob_min,
-                           config.sky_margin, config.sky_density, config.confirm_n,
-                           config.confirm_m, k.q, k.q_wing, k.r, k.r_wing, k.v_var, k.miss_limit)
+        return CONFIG.pack(*(values[field.name] for field in fields.CONFIG_FIELDS))
     except struct.error as error:
         raise ValueError(f"configuration does not fit the protocol's fields: {error}") from None
 
 
-def decode_config(payload):
-    """The :class:`~lanner.golden.system.Config` of a configuration payload."""
-    (k_g, c_g, polarity, k_r, c_r, margin, max_passes, blob_max, blob_min, sky_margin,
-     sky_density, confirm_n, confirm_m, q, q_wing, r, r_wing, v_var, miss_limit) = \
-        CONFIG.unpack(payload)
-    return Config(k_g, c_g, Polarity(polarity), k_r, c_r, margin, max_passes, blob_max, blob_min,
-                  sky_margin, sky_density, confirm_n, confirm_m,
-                  Params(q, q_wing, r, r_wing, v_var, miss_limit))
+def decode_config(payload, build=None):
+    """The :class:`~lanner.golden.system.Config` of a configuration payload.
+
+    Raises
+    ------
+    ValueError
+        A value out of its field's range, windows beyond ``build``'s (any window up to 255
+        without a build).
+    """
+    values = dict(zip((field.name for field in fields.CONFIG_FIELDS), CONFIG.unpack(payload)))
+    fields.check(fields.CONFIG_FIELDS, values,
+                 {"max_window": 255 if build is None else build.max_window})
+    return config_from_values(values)
 
 
 def config_packet(config, seq=0):
@@ -118,26 +138,115 @@ def reset_packet(seq=0):
     return packet(PacketType.RESET, b"", seq)
 
 
-MOMENTS = "IQQHHHH"
-RESULT = struct.Struct("<IBB" + MOMENTS + MOMENTS + "H" + "HHHH" + "B" + MOMENTS + "BB" + "iii"
-                       + "iiiIIIBBB")
+def info_packet(seq=0):
+    return packet(PacketType.INFO, b"", seq)
+
+
+# The nested tuples of a Record, by the group names of RESULT_FIELDS.
+_GROUPS = {"global_moments": Moments, "blob": Moments, "roi": Window, "silhouette": Moments,
+           "prediction": Prediction}
+
+
+def _flat(record):
+    """A Record's values in RESULT_FIELDS' order."""
+    values = []
+    for field in fields.RESULT_FIELDS:
+        group, _, member = field.name.partition(".")
+        value = getattr(record, group)
+        values.append(int(getattr(value, member) if member else value))
+    return values
 
 
 def encode_record(r):
     """The result payload of a :class:`~lanner.golden.system.Record`."""
-    p = r.prediction
-    return RESULT.pack(r.frame & 0xFFFFFFFF, r.status, r.flags, *r.global_moments, *r.blob, r.sky,
-                       *r.roi, r.passes, *r.silhouette, r.measured, r.detected, r.x, r.y, r.wing,
-                       p.x, p.y, p.wing, p.var_x, p.var_y, p.var_wing, p.status, p.misses,
-                       p.saturated)
+    values = _flat(r)
+    values[0] &= 0xFFFFFFFF                 # the frame counter wraps
+    return RESULT.pack(*values)
 
 
 def decode_record(payload):
     """The :class:`~lanner.golden.system.Record` of a result payload."""
-    v = RESULT.unpack(payload)
-    return Record(v[0], v[1], v[2], Moments(*v[3:10]), Moments(*v[10:17]), v[17],
-                  Window(*v[18:22]), v[22], Moments(*v[23:30]), bool(v[30]), bool(v[31]),
-                  v[32], v[33], v[34], Prediction(*v[35:44]))
+    groups = {}
+    for field, value in zip(fields.RESULT_FIELDS, RESULT.unpack(payload)):
+        group, _, member = field.name.partition(".")
+        value = bool(value) if field.wire == "bool" else value
+        if member:
+            groups.setdefault(group, {})[member] = value
+        else:
+            groups[group] = value
+    return Record(**{name: _GROUPS[name](**value) if name in _GROUPS else value
+                     for name, value in groups.items()})
+
+
+def encode_info(build):
+    """The INFO payload of a :class:`~lanner.golden.build.Build`: this protocol's version, the
+    build's sizes, its default configuration."""
+    config = config_values(build.config)
+    return INFO.pack(VERSION, *build.sizes().values(),
+                     *(config[field.name] for field in fields.CONFIG_FIELDS))
+
+
+def decode_info(payload):
+    """(version, :class:`~lanner.golden.build.Build`) of an INFO payload; the build is None when
+    the version is not this protocol's (its layout may differ).
+
+    Raises
+    ------
+    ValueError
+        A payload of this version that is not a valid build.
+    """
+    if not payload:
+        raise ValueError("the INFO record is empty")
+    version = payload[0]
+    if version != VERSION:
+        return version, None
+    if len(payload) != INFO.size:
+        raise ValueError(f"the INFO record has {len(payload)} bytes, not {INFO.size}")
+    names = [field.name for field in fields.BUILD_FIELDS]
+    sizes = dict(zip(names, INFO.unpack(payload)[1:1 + len(names)]))
+    return version, Build(**sizes, config=decode_config(payload[INFO.size - CONFIG.size:]))
+
+
+class RecordError(ValueError):
+    """Device bytes that are not a record: an unknown magic or a failed CRC."""
+
+
+def split_records(data):
+    """The whole records at the start of ``data`` and the bytes after them (a record not yet
+    complete, or a bad one after good ones: it raises on the next call).
+
+    Returns
+    -------
+    (list of (RecordType, int, bytes), bytes)
+        Each record's type, sequence number and payload; the rest of ``data``.
+
+    Raises
+    ------
+    RecordError
+        The first record has an unknown magic or a wrong CRC (the stream cannot be trusted from
+        there on).
+    """
+    data = bytes(data)
+    found, offset = [], 0
+    while len(data) - offset >= RECORD_HEADER.size:
+        magic, seq, length = RECORD_HEADER.unpack_from(data, offset)
+        end = offset + RECORD_HEADER.size + length
+        try:
+            kind = RecordType(magic)
+        except ValueError:
+            problem = f"the device sent an unknown record {magic!r}"
+        else:
+            if len(data) < end + 2:
+                break
+            crc_ok = struct.unpack_from("<H", data, end)[0] == crc16(data[offset:end])
+            problem = None if crc_ok else f"record for packet {seq} failed its CRC"
+        if problem:
+            if found:
+                break
+            raise RecordError(problem)
+        found.append((kind, seq, data[offset + RECORD_HEADER.size:end]))
+        offset = end + 2
+    return found, data[offset:]
 
 
 def record(kind, seq, payload=b""):

@@ -7,8 +7,8 @@ can check both the records of a device and the pixels it took.
 import numpy as np
 
 from lanner.golden.kalman import Params
-from lanner.golden.protocol import (HEADER, MAGIC, PacketType, config_packet, frame_packet, packet,
-                                    reset_packet)
+from lanner.golden.protocol import (HEADER, MAGIC, PacketType, config_packet, frame_packet,
+                                    info_packet, packet, reset_packet)
 from lanner.golden.system import Config
 
 CONFIGS = [Config(), Config(k_g=5, c_g=-3, polarity=1, blob_min=1, confirm_n=1, confirm_m=2),
@@ -25,10 +25,20 @@ def _frame(rng, max_side):
 
 
 def packet_stream(seed, count=30, max_side=9, max_width=2304):
-    """(bytes, {seq: frame}) of ``count`` packets, good and damaged, from ``seed``."""
+    """(bytes, {seq: frame}) of ``count`` packets, good and damaged, from ``seed``; some with an
+    INFO request or a packet of another protocol version before them."""
     rng = np.random.default_rng(seed)
+    # Drawn apart, so that the other packets are those of the streams before INFO existed.
+    extra = np.random.default_rng([seed, 1])
     out, frames = bytearray(), {}
     for seq in range(count):
+        chance = extra.random()
+        if chance < 0.06:
+            out += info_packet(seq)
+        elif chance < 0.1:
+            other = bytearray(reset_packet(seq) if chance < 0.08 else info_packet(seq))
+            other[len(MAGIC) - 1] = int(extra.choice([0, 1, 3, ord("L")]))
+            out += other
         choice = rng.random()
         if choice < 0.45:
             frame = _frame(rng, max_side)

@@ -5,27 +5,25 @@ import struct
 import numpy as np
 import pytest
 
-from lanner.golden.protocol import (CONFIG, HEADER, MAGIC, RECORD_HEADER, Error, NO_HORIZON,
-                                    PacketType, RecordType, config_packet, crc16, decode_config,
-                                    decode_record, encode_config, encode_record, frame_packet,
-                                    packet, reset_packet)
+from lanner.golden.build import Build
+from lanner.golden.protocol import (CONFIG, ERROR_PAYLOAD, HEADER, INFO, MAGIC, NO_SEQ, VERSION,
+                                    Error, NO_HORIZON, PacketType, RecordError, RecordType,
+                                    config_packet, crc16, decode_config, decode_info,
+                                    decode_record, encode_config, encode_info, encode_record,
+                                    frame_packet, info_packet, packet, record, reset_packet,
+                                    split_records)
 from lanner.golden.kalman import Params
 from lanner.golden.system import Config, run
 from lanner.golden.top import Device
-from lanner.host.session import ProtocolError, Session
-from lanner.host.transport import GoldenTransport, TransportError, open_transport
+from lanner.host.session import ProtocolError, Session, VersionError
+from lanner.host.transport import DeviceTransport, GoldenTransport, TransportError, open_transport
 from synthetic import moving_target
 
 
 def records(data):
     """(type, seq, payload) of every record in a device output, checking each CRC."""
-    found, offset = [], 0
-    while offset < len(data):
-        magic, seq, length = RECORD_HEADER.unpack_from(data, offset)
-        end = offset + RECORD_HEADER.size + length
-        assert struct.unpack_from("<H", data, end)[0] == crc16(data[offset:end])
-        found.append((RecordType(magic), seq, data[offset + RECORD_HEADER.size:end]))
-        offset = end + 2
+    found, rest = split_records(data)
+    assert not rest
     return found
 
 
@@ -154,7 +152,7 @@ def test_rejected_packets_are_skipped(make, error):
 
 
 def test_oversize_payload_is_dropped_as_it_streams():
-    device = Device(max_width=64, max_height=64)
+    device = Device(Build(max_width=64, max_height=64))
     huge = packet(PacketType.FRAME, b"\x00" * (200 * 200), width=200, height=200)
     for at in range(0, len(huge), 4096):
         device.feed(huge[at:at + 4096])
@@ -181,7 +179,7 @@ def test_session_over_the_golden_transport():
 
 
 def test_session_reports_rejections_and_silence():
-    transport = GoldenTransport(max_width=32)
+    transport = GoldenTransport(Build(max_width=32))
     session = Session(transport, timeout=0.1)
     frames, _ = moving_target(frames=1)
     with pytest.raises(ProtocolError, match="rejected packet 0: oversize"):
@@ -208,3 +206,105 @@ def test_header_layout_is_fixed():
     head = frame_packet(np.zeros((3, 5), np.uint8), seq=258)[:HEADER.size]
     assert head[:4] == MAGIC and HEADER.size == 20
     assert HEADER.unpack(head)[1:8] == (PacketType.FRAME, 0, 258, 5, 3, NO_HORIZON, 15)
+
+
+@pytest.mark.parametrize("sizes, message", [
+    (dict(max_width=0), "max_width must be an integer from 1 to 65535, not 0"),
+    (dict(max_height=70_000), "max_height must be an integer from 1 to 65535, not 70000"),
+    (dict(max_roi=2.5), "max_roi must be an integer, not 2.5"),
+    (dict(max_window=8), "max_window must be an odd integer from 3 to 255, not 8"),
+    (dict(max_window=7, config=Config()),
+     r"k_g must be an odd integer from 3 to 7 \(max_window 7\), not 15"),
+    (dict(config=Config(confirm_n=5)),
+     r"confirm_n must be an integer from 1 to 4 \(confirm_m 4\), not 5"),
+    (dict(config=Config(c_g=-300)), "c_g must be an integer from -256 to 255, not -300"),
+    (dict(config={"k_g": 7}), "config must be a Config"),
+])
+def test_a_build_is_checked_once(sizes, message):
+    with pytest.raises(ValueError, match=message):
+        Build(**sizes)
+
+
+def test_a_build_without_a_configuration_starts_from_the_defaults_cut_to_its_window():
+    assert Build(max_window=9).config == Config(k_g=9, k_r=7)
+    assert Build(max_window=5).config == Config(k_g=5, k_r=5)
+    assert Build().config == Config() and Build(max_window=9) == Build(max_window=9)
+
+
+def test_info_says_the_version_and_the_build_and_changes_nothing():
+    build = Build(max_width=640, max_height=480, max_roi=48, max_window=9,
+                  config=Config(k_g=9, c_g=12, polarity=1, kalman=Params(q=7)))
+    frames, _ = moving_target(frames=4, shape=(40, 60), start=(20.0, 20.0))
+    device = Device(build)
+    plain = results(b"".join(device.feed(frame_packet(f, n)) for n, f in enumerate(frames[:2])))
+    out = device.feed(info_packet(9))
+    assert records(out) == [(RecordType.INFO, 9, encode_info(build))]
+    payload = records(out)[0][2]
+    assert len(payload) == INFO.size and payload[0] == VERSION
+    assert decode_info(payload) == (VERSION, build)
+    assert decode_info(bytes([VERSION + 1]) + payload[1:]) == (VERSION + 1, None)
+    later = results(b"".join(device.feed(frame_packet(f, n)) for n, f in enumerate(frames[2:])))
+    assert plain + later == run(frames, build.config, build.max_roi)
+
+
+def test_a_packet_of_another_version_is_answered_with_this_version():
+    frames, _ = moving_target(frames=2)
+    for version in (0, 1, 3, ord("L")):
+        other = bytearray(frame_packet(frames[0], 1))
+        other[len(MAGIC) - 1] = version
+        out = Device().feed(b"xy" + bytes(other) + frame_packet(frames[1], 2))
+        assert errors(out) == [(Error.RESYNC, NO_SEQ), (Error.BAD_VERSION, NO_SEQ),
+                               (Error.RESYNC, NO_SEQ)]
+        details = [ERROR_PAYLOAD.unpack(p)[1] for kind, _, p in records(out)
+                   if kind == RecordType.ERROR]
+        # 2 bytes before it; its magic; the rest of it, skipped as garbage.
+        assert details == [2, VERSION, len(other) - len(MAGIC)]
+        assert results(out) == run(frames[1:])
+
+
+def test_split_records_checks_every_crc_and_keeps_what_came_before():
+    good = record(RecordType.ACK, 1) + record(RecordType.ERROR, 2, ERROR_PAYLOAD.pack(3, 4))
+    assert split_records(good + good[:5]) == (
+        [(RecordType.ACK, 1, b""), (RecordType.ERROR, 2, ERROR_PAYLOAD.pack(3, 4))], good[:5])
+    bad = bytearray(good)
+    bad[-1] ^= 1
+    found, rest = split_records(bytes(bad))
+    assert found == [(RecordType.ACK, 1, b"")]        # the bad one raises on the next call
+    with pytest.raises(RecordError, match="record for packet 2 failed its CRC"):
+        split_records(rest)
+    with pytest.raises(RecordError, match="unknown record b'LNRQ'"):
+        split_records(b"LNRQ" + bytes(6))
+
+
+class _OtherVersionDevice:
+    """A device of protocol version 3: every packet of this host's version is another's to it."""
+
+    def feed(self, data):
+        return record(RecordType.ERROR, NO_SEQ, ERROR_PAYLOAD.pack(Error.BAD_VERSION, 3)) \
+            if data.startswith(MAGIC[:3]) else b""
+
+
+class _OtherInfoDevice(Device):
+    """A device that answers INFO as one of version 3 would (its INFO laid out otherwise)."""
+
+    def feed(self, data):
+        out = super().feed(data)
+        found = records(out)
+        if found and found[0][0] == RecordType.INFO:
+            return record(RecordType.INFO, found[0][1], bytes([3, 1, 2, 3]))
+        return out
+
+
+@pytest.mark.parametrize("device", [_OtherVersionDevice, _OtherInfoDevice])
+def test_a_device_of_another_version_is_named_with_both_versions(device):
+    session = Session(DeviceTransport(device()), timeout=0.1)
+    with pytest.raises(VersionError, match=f"the device speaks lanner protocol version 3, this "
+                                           f"host version {VERSION}"):
+        session.configure()
+
+
+def test_a_silent_device_may_be_of_version_1():
+    with pytest.raises(ProtocolError, match="no record from the device within 0.1 s, not even "
+                                            "the INFO it was asked for .*version 1"):
+        Session(DeviceTransport(type("Old", (), {"feed": lambda self, data: b""})()),
+                timeout=0.1).configure()
