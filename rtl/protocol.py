@@ -13,13 +13,14 @@ from amaranth.hdl import *
 from amaranth.lib import data, enum, memory, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..golden.protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, MAGIC, RECORD_HEADER, RESULT,
-                               TRAILER, Error, PacketType, RecordType)
-from ..golden.top import NO_SEQ
+from ..golden import fields
+from ..golden.build import Build
+from ..golden.protocol import (CONFIG, END, ERROR_PAYLOAD, HEADER, INFO, MAGIC, NO_SEQ,
+                               RECORD_HEADER, RESULT, TRAILER, VERSION, Error, PacketType,
+                               PixelFormat, RecordType, encode_info)
 from .compare import at_least, at_most, greater_than, less_than
 from .gray import gray
 from .stream import pixel_layout
-from .window import check_positive
 
 __all__ = ["PacketDecoder", "RecordEncoder", "EventKind", "event_layout", "header_layout",
            "config_layout", "record_layout", "RecordKind", "crc16_byte", "MAX_PAYLOAD"]
@@ -30,13 +31,16 @@ header_layout = data.StructLayout({
     "length": 32, "crc": 16,
 })
 
+
+
+def field_shape(field):
+    """The Amaranth shape of a :class:`~lanner.golden.fields.Field`'s wire type."""
+    return signed(field.bits) if field.signed else unsigned(field.bits)
+
+
 # The configuration payload, field for field as protocol.CONFIG packs it.
-config_layout = data.StructLayout({
-    "k_g": 8, "c_g": signed(16), "polarity": 8, "k_r": 8, "c_r": signed(16), "margin": 8,
-    "max_passes": 8, "blob_max": 8, "blob_min": 16, "sky_margin": 8, "sky_density": 8,
-    "confirm_n": 8, "confirm_m": 8, "q": 32, "q_wing": 32, "r": 32, "r_wing": 32, "v_var": 32,
-    "miss_limit": 8,
-})
+config_layout = data.StructLayout({field.name: field_shape(field)
+                                   for field in fields.CONFIG_FIELDS})
 assert header_layout.size == 8 * (HEADER.size - len(MAGIC)) and config_layout.size == 8 * CONFIG.size
 
 
@@ -48,13 +52,14 @@ class EventKind(enum.Enum, shape=3):
     DROP = 3        # the frame's trailer is bad: it leaves no trace (a BAD_TRAILER record)
     CONFIG = 4      # a good configuration (see ``config``): apply it and restart; ACK
     RESET = 5       # restart; ACK
+    INFO = 6        # an INFO record
 
 
 event_layout = data.StructLayout({"kind": EventKind, "code": 8, "seq": 16, "detail": 32})
 
 MAX_PAYLOAD = RESULT.size
 # The record request: its payload bytes are those of `result` for a RESULT, `code` and
-# `detail` (protocol.ERROR_PAYLOAD) for an ERROR, none for an ACK.
+# `detail` (protocol.ERROR_PAYLOAD) for an ERROR, the build's for an INFO, none for an ACK.
 record_layout = data.StructLayout({"kind": 2, "seq": 16, "code": 8, "detail": 32})
 
 
@@ -62,6 +67,7 @@ class RecordKind(enum.IntEnum, shape=2):
     RESULT = 0
     ACK = 1
     ERROR = 2
+    INFO = 3
 
 
 def _crc16_terms():
@@ -109,6 +115,7 @@ class _State(enum.Enum, shape=3):
     PAYLOAD = 4
     TRAILER = 5
     VERDICT = 6
+    OTHER_VERSION = 7
 
 
 class PacketDecoder(wiring.Component):
@@ -121,10 +128,9 @@ class PacketDecoder(wiring.Component):
 
     Parameters
     ----------
-    max_width, max_height : int
-        Build's largest frame; a larger header is OVERSIZE.
-    max_window : int
-        Build's largest threshold window; a configuration beyond it is BAD_CONFIG.
+    build : Build
+        Its largest frame (a larger header is OVERSIZE) and window (a configuration beyond it
+        is BAD_CONFIG).
 
     Members
     -------
@@ -141,10 +147,10 @@ class PacketDecoder(wiring.Component):
         The last configuration payload: valid with a CONFIG event.
     """
 
-    def __init__(self, *, max_width, max_height, max_window):
-        self._max_width = check_positive(max_width, "max_width")
-        self._max_height = check_positive(max_height, "max_height")
-        self._max_window = check_positive(max_window, "max_window")
+    def __init__(self, build):
+        if not isinstance(build, Build):
+            raise ValueError(f"build must be a Build, not {build!r}")
+        self._build = build
         super().__init__({
             "i": In(stream.Signature(8)),
             "events": Out(stream.Signature(event_layout)),
@@ -154,17 +160,28 @@ class PacketDecoder(wiring.Component):
         })
 
     def _config_ok(self, c):
-        def window(k):
-            return k[0] & at_least(k, 3) & at_most(k, self._max_window)
-
-        def offset(v):
-            return at_least(v, -256) & at_most(v, 255)
-        noise_ok = Cat(*((c[name] >> 24) == 0 for name in ("q", "q_wing", "r", "r_wing", "v_var")))
-        return (window(c.k_g) & window(c.k_r) & offset(c.c_g) & offset(c.c_r)
-                & at_least(c.polarity, 1) & at_most(c.polarity, 3) & (c.max_passes != 0)
-                & at_least(c.confirm_m, 1) & at_most(c.confirm_m, 8) & at_least(c.confirm_n, 1)
-                & (c.confirm_n <= c.confirm_m) & (c.blob_max != 0) & (c.blob_min != 0)
-                & noise_ok.all())
+        """Every field of ``c`` within its range of :data:`~lanner.golden.fields.CONFIG_FIELDS`
+        (the checks the wire type makes already left out)."""
+        bounds = {"max_window": self._build.max_window,
+                  **{field.name: c[field.name] for field in fields.CONFIG_FIELDS}}
+        terms = []
+        for field in fields.CONFIG_FIELDS:
+            value = c[field.name]
+            _, wire_low, wire_high = fields.WIRE[field.wire]
+            low, high = fields.limits(field, bounds)
+            if field.odd:
+                terms.append(value[0])
+            if isinstance(low, int):
+                if low > wire_low:
+                    terms.append(at_least(value, low))
+            else:
+                terms.append(value >= low)
+            if isinstance(high, int):
+                if high < wire_high:
+                    terms.append(at_most(value, high))
+            else:
+                terms.append(value <= high)
+        return Cat(*terms).all()
 
     def elaborate(self, platform):
         m = Module()
@@ -209,7 +226,8 @@ class PacketDecoder(wiring.Component):
         is_frame = head.kind == PacketType.FRAME
         is_config = head.kind == PacketType.CONFIG
         is_reset = head.kind == PacketType.RESET
-        bgr = head.format == 1
+        is_info = head.kind == PacketType.INFO
+        bgr = head.format == PixelFormat.BGR24
         area = Signal(32)
         m.d.comb += area.eq(head.width * head.height)
         expected = Mux(is_frame, Mux(bgr, area + (area << 1), area),
@@ -220,13 +238,14 @@ class PacketDecoder(wiring.Component):
         settling = Signal()
         good = Signal()                 # the trailer's verdict, registered
         config_ok = Signal()
-        with m.If(~(is_frame | is_config | is_reset)):
+        with m.If(~(is_frame | is_config | is_reset | is_info)):
             m.d.sync += problem.eq(Error.BAD_TYPE)
-        with m.Elif(is_frame & greater_than(head.format, 1)):
+        with m.Elif(is_frame & greater_than(head.format, max(PixelFormat))):
             m.d.sync += problem.eq(Error.BAD_FORMAT)
-        with m.Elif(is_frame & ((head.width == 0) | greater_than(head.width, self._max_width)
+        with m.Elif(is_frame & ((head.width == 0)
+                                | greater_than(head.width, self._build.max_width)
                                 | (head.height == 0)
-                                | greater_than(head.height, self._max_height))):
+                                | greater_than(head.height, self._build.max_height))):
             m.d.sync += problem.eq(Error.OVERSIZE)
         with m.Elif(head.length != expected):
             m.d.sync += problem.eq(Error.BAD_LENGTH)
@@ -261,16 +280,33 @@ class PacketDecoder(wiring.Component):
             with m.State(_State.HUNT):
                 m.d.comb += want.eq(1)
                 with m.If(take):
-                    with m.If(byte == Array(MAGIC)[matched]):
-                        m.d.sync += matched.eq(matched + 1)
-                        with m.If(matched == len(MAGIC) - 1):
+                    with m.If(matched == len(MAGIC) - 1):
+                        # Any byte after the prefix ends a magic: its version.
+                        with m.If(byte == VERSION):
                             m.d.sync += [count.eq(len(MAGIC)), crc.eq(_CRC_MAGIC)]
                             m.next = _State.HEADER
+                        with m.Else():
+                            m.next = _State.OTHER_VERSION
+                    with m.Elif(byte == Array(MAGIC)[matched]):
+                        m.d.sync += matched.eq(matched + 1)
                     with m.Elif(byte == MAGIC[0]):
                         # The magic has no repeated byte: a mismatch can only restart at its first.
                         m.d.sync += [skipped.eq(skipped + matched), matched.eq(1)]
                     with m.Else():
                         m.d.sync += [skipped.eq(skipped + matched + 1), matched.eq(0)]
+
+            with m.State(_State.OTHER_VERSION):
+                # Its header may be laid out otherwise: say so and hunt on after its magic.
+                m.d.comb += self.events.valid.eq(1)
+                with m.If(skipped != 0):
+                    m.d.comb += error(Error.RESYNC, detail=skipped)
+                    with m.If(self.events.ready):
+                        m.d.sync += skipped.eq(0)
+                with m.Else():
+                    m.d.comb += error(Error.BAD_VERSION, detail=VERSION)
+                    with m.If(self.events.ready):
+                        m.d.sync += hunt()
+                        m.next = _State.HUNT
 
             with m.State(_State.HEADER):
                 m.d.comb += want.eq(1)
@@ -314,7 +350,7 @@ class PacketDecoder(wiring.Component):
                     with m.If(self.events.ready | ~is_frame):
                         m.d.sync += [remaining.eq(head.length), payload_crc.eq(0xFFFF), count.eq(0),
                                      col.eq(0), row.eq(0), channel.eq(0)]
-                        with m.If(is_reset):
+                        with m.If(is_reset | is_info):
                             m.next = _State.TRAILER
                         with m.Else():
                             m.next = _State.PAYLOAD
@@ -373,6 +409,8 @@ class PacketDecoder(wiring.Component):
                     m.d.comb += error(Error.BAD_TRAILER, head.seq)
                 with m.Elif(is_reset):
                     m.d.comb += event.kind.eq(EventKind.RESET)
+                with m.Elif(is_info):
+                    m.d.comb += event.kind.eq(EventKind.INFO)
                 with m.Elif(config_ok):
                     m.d.comb += event.kind.eq(EventKind.CONFIG)
                 with m.Else():
@@ -392,6 +430,11 @@ class RecordEncoder(wiring.Component):
     A request stays valid, and its ``result`` stable, until the record's last byte has gone:
     the request is taken with that byte.
 
+    Parameters
+    ----------
+    build : Build
+        Whose INFO record the encoder sends (:func:`lanner.golden.protocol.encode_info`).
+
     Members
     -------
     i : ``In(stream.Signature(record_layout))``
@@ -402,7 +445,10 @@ class RecordEncoder(wiring.Component):
         Record bytes.
     """
 
-    def __init__(self):
+    def __init__(self, build):
+        if not isinstance(build, Build):
+            raise ValueError(f"build must be a Build, not {build!r}")
+        self._info = encode_info(build)
         super().__init__({
             "i": In(stream.Signature(record_layout)),
             "result": In(8 * RESULT.size),
@@ -414,18 +460,23 @@ class RecordEncoder(wiring.Component):
         request = self.i.p
         # The request and ``result`` hold still until the last byte, so the bytes are selected
         # in place by their index: no copy of the 150-byte record, only a byte multiplexer.
-        is_result = request.kind == RecordKind.RESULT
-        is_ack = request.kind == RecordKind.ACK
+        kinds = {RecordKind.RESULT: (RecordType.RESULT, RESULT.size),
+                 RecordKind.ACK: (RecordType.ACK, 0),
+                 RecordKind.ERROR: (RecordType.ERROR, ERROR_PAYLOAD.size),
+                 RecordKind.INFO: (RecordType.INFO, INFO.size)}
+        magic = Signal(32)
         length = Signal(16)
-        m.d.comb += length.eq(Mux(is_result, RESULT.size, Mux(is_ack, 0, ERROR_PAYLOAD.size)))
-        header = Cat(Mux(is_result, _le(RecordType.RESULT.value),
-                         Mux(is_ack, _le(RecordType.ACK.value), _le(RecordType.ERROR.value))),
-                     request.seq, length)
+        with m.Switch(request.kind):
+            for kind, (record_type, size) in kinds.items():
+                with m.Case(kind):
+                    m.d.comb += [magic.eq(_le(record_type.value)), length.eq(size)]
+        header = Cat(magic, request.seq, length)
         total = RECORD_HEADER.size + length                                 # body bytes
-        index = Signal(range(RECORD_HEADER.size + RESULT.size + 2))
+        index = Signal(range(RECORD_HEADER.size + max(RESULT.size, INFO.size) + 2))
         offset = (index - RECORD_HEADER.size)[:len(index)]
-        payload = Mux(is_result, self.result.word_select(offset, 8),
-                      Cat(request.code, request.detail).word_select(offset, 8))
+        payload = Mux(request.kind == RecordKind.RESULT, self.result.word_select(offset, 8),
+                      Mux(request.kind == RecordKind.INFO, _le(self._info).word_select(offset, 8),
+                          Cat(request.code, request.detail).word_select(offset, 8)))
         busy = Signal()
         crc = Signal(16)
         body = Mux(less_than(index, RECORD_HEADER.size), header.word_select(index, 8), payload)

@@ -1,7 +1,7 @@
 """The device on its byte streams, the twin of :mod:`lanner.golden.top`.
 
-Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of DESIGN §5
-(global threshold; gated centroid, blob candidate and sky limit; one ROI capture of gray and
+Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of
+``docs/system.md`` (global threshold; gated centroid, blob candidate and sky limit; one ROI capture of gray and
 marks; ROI segmentation with recall, through the same threshold and centroid once the frame is
 through them; Kalman filter) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
 equal byte for byte to :class:`lanner.golden.top.Device`'s.
@@ -20,10 +20,11 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.wiring import In, Out
 from amaranth.utils import bits_for
 
-from ..golden.kalman import F_POS
-from ..golden.protocol import RESULT, Error, NO_HORIZON, encode_config
-from ..golden.system import Flags
-from ..golden.top import power_on_config
+from ..golden import fields
+from ..golden.build import Build, config_values
+from ..golden.kalman import F_POS, Status as TrackStatus
+from ..golden.protocol import RESULT, Error, NO_HORIZON
+from ..golden.system import Flags, Status
 from .blobs import Blobs, SkyLimit
 from .compare import greater_than, less_than
 from .centroid import Centroid, moments_layout
@@ -33,21 +34,9 @@ from .roi import RoiCapture, window_layout
 from .segment import RoiSegment
 from .stream import Broadcast, FrameMerge, Register, map_beats, pixel_layout
 from .threshold import Polarity, SharedThreshold
-from .window import check_positive, check_window_size
+from .window import check_positive
 
 __all__ = ["Top", "Divider"]
-
-
-def _power_on(max_window):
-    """The golden device's power-on configuration, field by field as the decoder shows it."""
-    raw = int.from_bytes(encode_config(power_on_config(max_window)), "little")
-    fields = {}
-    for name, field in config_layout:
-        shape = Shape.cast(field.shape)
-        bits = raw >> field.offset & ((1 << shape.width) - 1)
-        fields[name] = bits - (1 << shape.width) if shape.signed and bits >> (shape.width - 1) \
-            else bits
-    return fields
 
 
 class Divider(wiring.Component):
@@ -110,12 +99,8 @@ class Top(wiring.Component):
 
     Parameters
     ----------
-    max_width, max_height : int
-        Largest frame.
-    max_roi : int
-        Largest ROI side.
-    max_window : int
-        Largest threshold window (``k_g`` and ``k_r``), odd.
+    build : Build
+        The largest frame, ROI and threshold window, and the configuration the top starts with.
 
     Members
     -------
@@ -125,11 +110,10 @@ class Top(wiring.Component):
         Record bytes.
     """
 
-    def __init__(self, *, max_width, max_height, max_roi=128, max_window=15):
-        self._max_width = check_positive(max_width, "max_width")
-        self._max_height = check_positive(max_height, "max_height")
-        self._max_roi = check_positive(max_roi, "max_roi")
-        self._max_window = check_window_size(max_window)
+    def __init__(self, build):
+        if not isinstance(build, Build):
+            raise ValueError(f"build must be a Build, not {build!r}")
+        self._build = build
         super().__init__({
             "i": In(stream.Signature(8)),
             "o": Out(stream.Signature(8)),
@@ -137,14 +121,14 @@ class Top(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        width_max, height_max, roi = self._max_width, self._max_height, self._max_roi
+        build = self._build
+        width_max, height_max, roi = build.max_width, build.max_height, build.max_roi
         windows = window_layout(width_max, height_max)
         frame_moments = moments_layout(width_max, height_max)
         roi_moments = moments_layout(roi, roi)
 
-        m.submodules.decoder = decoder = PacketDecoder(
-            max_width=width_max, max_height=height_max, max_window=self._max_window)
-        m.submodules.encoder = encoder = RecordEncoder()
+        m.submodules.decoder = decoder = PacketDecoder(build)
+        m.submodules.encoder = encoder = RecordEncoder(build)
         wiring.connect(m, wiring.flipped(self.i), decoder.i)
         wiring.connect(m, encoder.o, wiring.flipped(self.o))
 
@@ -152,7 +136,7 @@ class Top(wiring.Component):
         # One threshold for the frame and, once the frame is through, the gray ROI. The frame's
         # marks come out with their gray pixels, so one capture holds the ROI of both.
         m.submodules.threshold = threshold = SharedThreshold(max_width=width_max,
-                                                             k=self._max_window)
+                                                             k=build.max_window)
         m.submodules.binary = binary = Broadcast(pixel_layout(9), 4)
         m.submodules.centroid = centroid = Centroid(max_width=width_max, max_height=height_max)
         m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max)
@@ -184,7 +168,7 @@ class Top(wiring.Component):
         wiring.connect(m, threshold.o1, segment.mask)
 
         # --- configuration and the state a good frame commits ------------------------------------
-        cfg = Signal(config_layout, init=_power_on(self._max_window))
+        cfg = Signal(config_layout, init=config_values(build.config))
         frame = Signal(32)
         window = Signal(windows)                # the ROI fixed for the next frame
         tracking = Signal()
@@ -280,15 +264,17 @@ class Top(wiring.Component):
         wing = Signal(signed(32))
         m.d.comb += wing.eq((silhouette.xmax - silhouette.xmin + 1) << F_POS)
         prediction = Signal.like(kalman.pred.p)
-        status = prediction.status              # golden Status and the filter's share encodings
-        still = (status == 1) | (status == 2)   # tracking or coasting
+        # The record's status is the filter's: the two Status enums share one encoding.
+        assert [(s.name, int(s)) for s in Status][1:] == [(s.name, int(s)) for s in TrackStatus][1:]
+        status = prediction.status
+        still = (status == TrackStatus.TRACKING) | (status == TrackStatus.COASTING)
         mask = (C(1, 9) << cfg.confirm_m) - 1
         new_history = ((history << 1) | measured) & mask
         ones = sum(new_history[n] for n in range(8))
         new_confirmed = still & (confirmed | (ones >= cfg.confirm_n))
         detected = measured & new_confirmed
-        flags = Cat(not_converged, prediction.saturated != 0, rejected)
-        assert [Flags.NOT_CONVERGED, Flags.SATURATED, Flags.REJECTED] == [1, 2, 4]
+        flags = _flags({Flags.NOT_CONVERGED: not_converged,
+                        Flags.SATURATED: prediction.saturated != 0, Flags.REJECTED: rejected})
         next_window = Signal(windows)
         centre_x = Signal(signed(20))
         centre_y = Signal(signed(20))
@@ -315,15 +301,12 @@ class Top(wiring.Component):
         # (timing: no logic in front of the encoder's byte multiplexer).
         latched = Signal(data.StructLayout({"flags": 3, "measured": 1, "detected": 1,
                                             "wing": signed(32)}))
-        record = _result(m, [
-            (frame, 4), (status, 1), (latched.flags, 1), *_moments(global_moments),
-            *_moments(blob), (sky, 2), (stored.x, 2), (stored.y, 2), (stored.w, 2),
-            (stored.h, 2), (passes, 1), *_moments(silhouette), (latched.measured, 1),
-            (latched.detected, 1), (Mux(latched.detected, x, 0), 4, True),
-            (Mux(latched.detected, y, 0), 4, True), (latched.wing, 4, True),
-            (prediction.x, 4, True), (prediction.y, 4, True), (prediction.wing, 4, True),
-            (prediction.var_x, 4), (prediction.var_y, 4), (prediction.var_wing, 4),
-            (prediction.status, 1), (prediction.misses, 1), (prediction.saturated, 1)])
+        record = _result({
+            "frame": frame, "status": status, "flags": latched.flags,
+            "global_moments": global_moments, "blob": blob, "sky": sky, "roi": stored,
+            "passes": passes, "silhouette": silhouette, "measured": latched.measured,
+            "detected": latched.detected, "x": Mux(latched.detected, x, 0),
+            "y": Mux(latched.detected, y, 0), "wing": latched.wing, "prediction": prediction})
         m.d.comb += encoder.result.eq(record)
 
         event = decoder.events
@@ -335,6 +318,9 @@ class Top(wiring.Component):
                              request.p.detail.eq(event.p.detail)]
                 with m.If(event.valid & (kind == EventKind.ERROR)):
                     m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.ERROR),
+                                 event.ready.eq(request.ready)]
+                with m.Elif(event.valid & (kind == EventKind.INFO)):
+                    m.d.comb += [request.valid.eq(1), request.p.kind.eq(RecordKind.INFO),
                                  event.ready.eq(request.ready)]
                 with m.Elif(event.valid & ((kind == EventKind.CONFIG)
                                            | (kind == EventKind.RESET))):
@@ -463,25 +449,30 @@ def _bits(m, source, sink, start, stop):
     m.d.comb += sink.p.data[0].eq(source.p.data[0][start:stop])
 
 
-def _moments(moments):
-    """A Moments' fields as the record packs them (protocol.MOMENTS: IQQHHHH)."""
-    return [(moments.count, 4), (moments.sum_x, 8), (moments.sum_y, 8), (moments.xmin, 2),
-            (moments.xmax, 2), (moments.ymin, 2), (moments.ymax, 2)]
+def _flags(bits):
+    """The record's flags byte: each :class:`~lanner.golden.system.Flags` member's bit from its
+    signal."""
+    width = max(flag.bit_length() for flag in bits)
+    placed = [C(0, 1)] * width
+    for flag, value in bits.items():
+        placed[flag.bit_length() - 1] = Value.cast(value)
+    return Cat(*placed)
 
 
-def _result(m, fields):
-    """The RESULT payload: each (value, bytes[, signed]) extended to its bytes, in order.
+def _result(sources):
+    """The RESULT payload, field by field of :data:`~lanner.golden.fields.RESULT_FIELDS`: each
+    value (``sources[group]``, or its member) extended to its wire type, in order.
 
     Plain expressions, no signals: evaluated only where they are latched.
     """
     out = []
-    for value, size, *is_signed in fields:
-        value = Value.cast(value)
-        bits = 8 * size
-        if len(value) >= bits:
-            out.append(value[:bits])
+    for field in fields.RESULT_FIELDS:
+        group, _, member = field.name.partition(".")
+        value = Value.cast(getattr(sources[group], member) if member else sources[group])
+        if len(value) >= field.bits:
+            out.append(value[:field.bits])
         else:
-            fill = value[-1] if is_signed else C(0, 1)
-            out.append(Cat(value, fill.replicate(bits - len(value))))
+            fill = value[-1] if field.signed else C(0, 1)
+            out.append(Cat(value, fill.replicate(field.bits - len(value))))
     assert sum(len(f) for f in out) == 8 * RESULT.size
     return Cat(*out)

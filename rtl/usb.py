@@ -1,5 +1,5 @@
 """The device on USB: its identity (one function builds its descriptors) and the LUNA device
-that carries the byte streams of the top (DESIGN §7).
+that carries the byte streams of the top (``docs/hardware.md``).
 
 The gateware's control endpoint serves :func:`descriptors` (LUNA's
 ``USBDevice.add_standard_control_endpoint``), and the pyusb simulation backend

@@ -3,29 +3,33 @@
 simulator: every damaged-stream rule, random gaps on every stream, several seeds."""
 
 import random
-import struct
 
 import numpy as np
 import pytest
 from amaranth.hdl import Value
 from amaranth.sim import Simulator
 
+from lanner.golden.build import config_values
 from lanner.golden.gray import gray
-from lanner.golden.protocol import RECORD_HEADER, RESULT, config_packet, crc16
+from lanner.golden.fields import CONFIG_FIELDS, WIRE, limits
+from lanner.golden.protocol import (CONFIG, RESULT, PacketType, RecordType, config_packet, packet,
+                                    split_records)
 from lanner.rtl.protocol import (EventKind, PacketDecoder, RecordEncoder, RecordKind,
                                  config_layout, event_layout)
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import receive, send
 from lanner.sim.frames import unpack
-from lanner.sim.testbench.protocol import check_decoded, encoded, golden_records, pixel_frames
+from lanner.sim.testbench.protocol import (as_records, check_decoded, decoder_build, encoded,
+                                           golden_records, pixel_frames)
 from packet_streams import CONFIGS, packet_stream
 
 MAX_SIDE = 64
+BUILD = decoder_build(MAX_SIDE)
 
 
 def decode(data, seed, gaps=(0.3, 0.3), vcd=None):
     """Run bytes through the decoder: its events (each with the config it showed) and frames."""
-    dut = PacketDecoder(max_width=MAX_SIDE, max_height=MAX_SIDE, max_window=15)
+    dut = PacketDecoder(BUILD)
     events, beats, sent = [], [], []
 
     async def source(ctx):
@@ -66,7 +70,7 @@ def test_decoder_follows_the_golden_device(seed, tmp_path):
     events, frames = decode(data, seed, gaps=[(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)][seed % 4])
     gray_sent = {seq: (gray(f) if f.ndim == 3 else f).tolist() for seq, f in sent.items()}
     try:
-        check_decoded(golden_records(data, MAX_SIDE), [e for e, _ in events], frames, gray_sent)
+        check_decoded(golden_records(data, BUILD), [e for e, _ in events], frames, gray_sent)
     except AssertionError as mismatch:
         decode(data, seed, vcd=tmp_path / "decoder.vcd")
         raise AssertionError(f"{mismatch} (waveform: {tmp_path / 'decoder.vcd'})") from None
@@ -78,21 +82,40 @@ def test_decoder_shows_each_configuration_field():
     shown = [config for event, config in events if EventKind(event["kind"]) == EventKind.CONFIG]
     assert len(shown) == len(CONFIGS)
     for config, value in zip(CONFIGS, shown):
-        fields = unpack(config_layout, value)
-        k = config.kalman
-        assert fields == {
-            "k_g": config.k_g, "c_g": config.c_g, "polarity": config.polarity, "k_r": config.k_r,
-            "c_r": config.c_r, "margin": config.margin, "max_passes": config.max_passes,
-            "blob_max": config.blob_max, "blob_min": config.blob_min,
-            "sky_margin": config.sky_margin, "sky_density": config.sky_density,
-            "confirm_n": config.confirm_n, "confirm_m": config.confirm_m, "q": k.q,
-            "q_wing": k.q_wing, "r": k.r, "r_wing": k.r_wing, "v_var": k.v_var,
-            "miss_limit": k.miss_limit}
+        # The host's packing, decoded by the gateware: every field of the table, by name.
+        assert unpack(config_layout, value) == config_values(config)
+
+
+def edge_configurations(build):
+    """Configuration payloads with one field at an end of its range or one past it (where its
+    wire type holds that), the others at the build's defaults."""
+    base = config_values(build.config)
+    payloads = []
+    for field in CONFIG_FIELDS:
+        _, wire_low, wire_high = WIRE[field.wire]
+        low, high = limits(field, {"max_window": build.max_window, **base})
+        for value in sorted({low - 1, low, low + 1, high - 1, high, high + 1}):
+            if wire_low <= value <= wire_high:
+                values = {**base, field.name: value}
+                payloads.append(CONFIG.pack(*(values[f.name] for f in CONFIG_FIELDS)))
+    return payloads
+
+
+def test_decoder_checks_every_field_as_the_golden_device_does():
+    """The validators made from the table, in gateware and in golden, agree at every edge."""
+    payloads = edge_configurations(BUILD)
+    data = b"".join(packet(PacketType.CONFIG, p, seq) for seq, p in enumerate(payloads))
+    events, _ = decode(data, seed=4)
+    expected = golden_records(data, BUILD)
+    assert as_records([e for e, _ in events]) == expected
+    kinds = [kind for kind, *_ in expected]
+    assert len(kinds) == len(payloads) > 80
+    assert kinds.count(RecordType.ACK) > 40 and kinds.count(RecordType.ERROR) > 20
 
 
 def encode(requests, seed, gap=0.3):
     """Run (kind, seq, code, detail, result bytes) requests through the encoder; its bytes."""
-    dut = RecordEncoder()
+    dut = RecordEncoder(BUILD)
     out = []
 
     async def source(ctx):
@@ -118,13 +141,15 @@ def encode(requests, seed, gap=0.3):
 def test_encoder_writes_golden_records(seed):
     rng = np.random.default_rng(seed)
     requests, expected = [], b""
-    for n in range(6):
+    for n in range(8):
         seq = int(rng.integers(0, 1 << 16))
         result = rng.integers(0, 256, RESULT.size, dtype=np.uint8).tobytes()
         code, detail = int(rng.integers(1, 9)), int(rng.integers(0, 1 << 32))
-        kind = [RecordKind.RESULT, RecordKind.ACK, RecordKind.ERROR][n % 3]
+        kind = list(RecordKind)[n % len(RecordKind)]
         requests.append((kind, seq, code, detail, result))
-        expected += encoded(kind, seq, code, detail, result)
+        expected += encoded(kind, seq, code, detail, result, BUILD)
     got = encode(requests, seed)
     assert got == expected
-    assert struct.unpack("<H", got[-2:])[0] == crc16(got[:-2][-(RECORD_HEADER.size + 5):])
+    records, rest = split_records(got)            # every CRC right
+    assert [kind for kind, _, _ in records] == [RecordType[k.name] for k, *_ in requests]
+    assert not rest

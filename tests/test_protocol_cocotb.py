@@ -10,6 +10,7 @@ from lanner.golden.gray import gray
 from lanner.golden.protocol import RESULT
 from lanner.rtl.protocol import PacketDecoder, RecordEncoder, RecordKind
 from lanner.sim import runner
+from lanner.sim.testbench.protocol import decoder_build
 from packet_streams import packet_stream
 
 MODULE = "lanner.sim.testbench.protocol"
@@ -18,7 +19,7 @@ MAX_SIDE = 64
 
 @pytest.fixture(scope="module")
 def decoder_build(build_root):
-    return runner.build(PacketDecoder(max_width=MAX_SIDE, max_height=MAX_SIDE, max_window=15),
+    return runner.build(PacketDecoder(decoder_build(MAX_SIDE)),
                         "decoder", build_root / "decoder")
 
 
@@ -56,13 +57,15 @@ def test_decoder_cocotb_wrong_expectation_fails(decoder_build, build_root, wrong
 
 
 def test_encoder_cocotb(build_root):
-    build = runner.build(RecordEncoder(), "encoder", build_root / "encoder")
+    build = runner.build(RecordEncoder(decoder_build(MAX_SIDE)), "encoder",
+                         build_root / "encoder")
     rng = np.random.default_rng(3)
     requests = []
-    for n in range(9):
-        kind = [RecordKind.RESULT, RecordKind.ACK, RecordKind.ERROR][n % 3]
+    for n in range(12):
+        kind = list(RecordKind)[n % len(RecordKind)]
         requests.append([int(kind), int(rng.integers(0, 1 << 16)), int(rng.integers(1, 9)),
                          int(rng.integers(0, 1 << 32)),
                          rng.integers(0, 256, RESULT.size, dtype=np.uint8).tobytes().hex()])
-    runner.run(build, MODULE, "records", {"seeds": [1, 2, 3], "requests": requests},
+    runner.run(build, MODULE, "records",
+               {"seeds": [1, 2, 3], "requests": requests, "max_side": MAX_SIDE},
                build_root / "encoder" / "records")

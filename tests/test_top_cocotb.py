@@ -25,7 +25,7 @@ def top_build():
 def _run(top_build, build_root, name, data, flip=False):
     run_dir = build_root / "top" / name
     run_dir.mkdir(parents=True, exist_ok=True)
-    expected = bytearray(Device(**BUILD).feed(data))
+    expected = bytearray(Device(BUILD).feed(data))
     if flip:
         expected[len(expected) // 2] ^= 1
     (run_dir / "input.bin").write_bytes(data)

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from lanner.golden.protocol import frame_packet, reset_packet
+from lanner.golden.build import Build
+from lanner.golden.protocol import frame_packet, info_packet, reset_packet
 from lanner.golden.top import Device
 from lanner.rtl.top import Top
 from lanner.rtl.usb import UsbBridge
 from lanner.sim.amaranth_stream import receive, send
 
-BUILD = dict(max_width=16, max_height=8, max_roi=8, max_window=3)
+BUILD = Build(max_width=16, max_height=8, max_roi=8, max_window=3)
 
 
 def stream_bytes(seed):
@@ -24,14 +25,14 @@ def stream_bytes(seed):
         frame = rng.integers(150, 170, (8, 16), dtype=np.uint8)
         frame[3:5, 5 + n:8 + n] = 40                       # a dark target
         frames.append(frame_packet(frame, n))
-    return b"".join(frames) + reset_packet(2)
+    return info_packet(9) + b"".join(frames) + reset_packet(2)
 
 
 @pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(1, 60, 47), (2, 60, 75)])
 def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
     data = stream_bytes(seed)
-    expected = Device(**BUILD).feed(data)
-    dut = UsbBridge(Top(**BUILD), rx_depth=64, tx_depth=16)
+    expected = Device(BUILD).feed(data)
+    dut = UsbBridge(Top(BUILD), rx_depth=64, tx_depth=16)
     rng = random.Random(seed)
     got = []
 

@@ -3,7 +3,8 @@
 Configuration: ``seeds``; for the decoder's ``byte_streams`` ``max_side`` (its build's largest
 width and height), ``input`` (a file of host bytes), ``frames`` (a JSON file: each sent frame's
 gray pixels by sequence number) and ``flip`` (a record to put wrong, for the must-fail test); for
-the encoder's ``records`` ``requests`` (kind, seq, code, detail and result bytes in hex).
+the encoder's ``records`` ``requests`` (kind, seq, code, detail and result bytes in hex) and
+``max_side`` (of :func:`decoder_build`, whose INFO record it sends).
 
 The helpers that turn the decoder's events into the records they stand for are shared with the
 Amaranth-simulator test (``tests/test_protocol_amaranth.py``).
@@ -15,33 +16,38 @@ from pathlib import Path
 import cocotb
 from cocotb.triggers import ClockCycles
 
-from lanner.golden.protocol import ERROR_PAYLOAD, RECORD_HEADER, Error, RecordType, record
+from lanner.golden.build import Build
+from lanner.golden.protocol import (ERROR_PAYLOAD, Error, RecordType, encode_info, record,
+                                    split_records)
 from lanner.golden.top import Device
 from lanner.rtl.protocol import EventKind, RecordKind, event_layout, record_layout
 from lanner.rtl.stream import pixel_layout
 
 from .kernel import PortsTB
 
-__all__ = ["golden_records", "as_records", "pixel_frames", "check_decoded", "encoded"]
+__all__ = ["decoder_build", "golden_records", "as_records", "pixel_frames", "check_decoded",
+           "encoded"]
 
 
-def golden_records(data, max_side):
-    """(kind, seq, error code, detail) of every record the golden device gives for ``data``."""
-    out, found, offset = Device(max_width=max_side, max_height=max_side).feed(data), [], 0
-    while offset < len(out):
-        magic, seq, length = RECORD_HEADER.unpack_from(out, offset)
-        payload = out[offset + RECORD_HEADER.size:offset + RECORD_HEADER.size + length]
-        code, detail = ERROR_PAYLOAD.unpack(payload) if magic == RecordType.ERROR.value else (0, 0)
-        found.append((RecordType(magic), seq, code, detail))
-        offset += RECORD_HEADER.size + length + 2
-    return found
+def decoder_build(max_side):
+    """The build of the decoder testbenches: frames up to ``max_side`` square, windows to 15."""
+    return Build(max_width=max_side, max_height=max_side, max_roi=8)
+
+
+def golden_records(data, build):
+    """(kind, seq, error code, detail) of every record the golden device of ``build`` gives for
+    ``data``."""
+    records, rest = split_records(Device(build).feed(data))
+    assert not rest
+    return [(kind, seq, *(ERROR_PAYLOAD.unpack(payload) if kind == RecordType.ERROR else (0, 0)))
+            for kind, seq, payload in records]
 
 
 def as_records(events):
     """The records the decoder's events (dicts of ``event_layout``) stand for; FRAME events
     stand for none."""
     kinds = {EventKind.COMMIT: RecordType.RESULT, EventKind.CONFIG: RecordType.ACK,
-             EventKind.RESET: RecordType.ACK}
+             EventKind.RESET: RecordType.ACK, EventKind.INFO: RecordType.INFO}
     found = []
     for event in events:
         kind = EventKind(event["kind"])
@@ -89,12 +95,14 @@ def check_decoded(expected, events, frames, sent):
                            f"got {b}"
 
 
-def encoded(kind, seq, code, detail, result):
-    """The golden bytes of one record request."""
+def encoded(kind, seq, code, detail, result, build):
+    """The golden bytes of one record request to the encoder of ``build``."""
     if kind == RecordKind.RESULT:
         return record(RecordType.RESULT, seq, result)
     if kind == RecordKind.ACK:
         return record(RecordType.ACK, seq)
+    if kind == RecordKind.INFO:
+        return record(RecordType.INFO, seq, encode_info(build))
     return record(RecordType.ERROR, seq, ERROR_PAYLOAD.pack(code, detail))
 
 
@@ -117,7 +125,7 @@ async def byte_streams(dut):
                  sinks={"events": event_layout, "pixels": pixel_layout(8)})
     data = Path(tb.cfg["input"]).read_bytes()
     sent = {int(seq): pixels for seq, pixels in json.loads(Path(tb.cfg["frames"]).read_text()).items()}
-    expected = golden_records(data, tb.cfg["max_side"])
+    expected = golden_records(data, decoder_build(tb.cfg["max_side"]))
     if "flip" in tb.cfg:
         kind, seq, code, detail = expected[tb.cfg["flip"]]
         expected[tb.cfg["flip"]] = (kind, seq ^ 1, code, detail)
@@ -139,7 +147,8 @@ async def records(dut):
     tb = PortsTB(dut, sources={"i": record_layout}, sinks={"o": 8})
     requests = [(RecordKind(kind), seq, code, detail, bytes.fromhex(result))
                 for kind, seq, code, detail, result in tb.cfg["requests"]]
-    expected = b"".join(encoded(*request) for request in requests)
+    expected = b"".join(encoded(*request, decoder_build(tb.cfg["max_side"]))
+                        for request in requests)
     async for _ in tb.each_seed():
         for kind, seq, code, detail, result in requests:
             # The encoder reads `result` in place until the record's last byte is out, which is
