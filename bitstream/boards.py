@@ -1,16 +1,25 @@
-"""Board targets: which platform, which gateware on it, at which sizes, within which budget.
+"""Board targets: which platform, which gateware on it, at which build, within which budget.
 
-``cynthion`` is the product (DESIGN §8): Cynthion r1.4's LFE5U-12F, the top behind LUNA's
-high-speed device on the AUX port's ULPI PHY, sized to fit the 12F's data sheet although
-nextpnr models it on a 25F die. ``ulx3s-85f`` is for comparison: the pipeline at the sizes of
-the fast model (frames 2304 wide, windows to 15, ROI 128) on ULX3S's LFE5U-85F, which has no
-high-speed PHY; its byte streams go over the board's FTDI serial port at 1 Mbaud.
+``cynthion`` is the product (``docs/hardware.md``): Cynthion r1.4's LFE5U-12F, the top behind
+LUNA's high-speed device on the AUX port's ULPI PHY, its build cut to fit the 12F's data sheet
+although nextpnr models it on a 25F die. ``ulx3s-85f`` is for comparison: the pipeline at full
+width (frames 2304 wide, windows to 15, ROI 128) on ULX3S's LFE5U-85F, which has no high-speed
+PHY; its byte streams go over the board's FTDI serial port at 1 Mbaud. It runs the default build
+(:data:`~lanner.golden.build.DEFAULT_BUILD`), as the golden and sim backends do when no board is
+named.
+
+A board is one :class:`Target` with one :class:`~lanner.golden.build.Build`: the host runs that
+build in the golden model and the fast model (``lanner run --board``), and the device reports it
+(INFO).
 """
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from amaranth.hdl import *
+
+from ..golden.build import DEFAULT_BUILD, Build
+from ..golden.system import Config
 
 __all__ = ["Target", "TARGETS", "target"]
 
@@ -35,8 +44,8 @@ class Target:
         ``--board`` value.
     board : str
         The board, as reports name it.
-    build : dict
-        The top's build parameters (:class:`lanner.rtl.top.Top`).
+    build : Build
+        What the bitstream fixes: sizes and the default configuration.
     budget : dict or None
         Data-sheet resources the design must stay within (``lut4``, ``ff``, ``ebr``,
         ``mult18``); None: whatever the device holds.
@@ -50,7 +59,7 @@ class Target:
     """
     name: str
     board: str
-    build: dict
+    build: Build
     budget: dict | None
     make_platform: Callable = field(repr=False)
     make_design: Callable = field(repr=False)
@@ -61,7 +70,7 @@ class Target:
         return self.make_platform()
 
     def design(self):
-        """The board's top-level elaboratable."""
+        """The board's top-level elaboratable, of its build."""
         return self.make_design(self.build)
 
     @property
@@ -85,7 +94,7 @@ class _UsbBoard(Elaboratable):
         m.submodules.clocks = platform.clock_domain_generator(
             clock_frequencies={"fast": 240, "sync": 60, "usb": 60})
         bus = platform.request(platform.default_usb_connection)
-        m.submodules.device = UsbDevice(bus, Top(**self._build))
+        m.submodules.device = UsbDevice(bus, Top(self._build))
         return m
 
 
@@ -115,7 +124,7 @@ class _SerialBoard(Elaboratable):
         m.submodules.rx = rx = UartRx(divisor)
         m.submodules.tx = tx = UartTx(divisor)
         m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=self.RX_DEPTH)
-        m.submodules.top = top = Top(**self._build)
+        m.submodules.top = top = Top(self._build)
         m.d.comb += [rx.rx.eq(rx_pin.i), tx_pin.o.eq(tx.tx)]
         wiring.connect(m, rx.o, queue.w_stream)
         wiring.connect(m, queue.r_stream, top.i)
@@ -126,7 +135,10 @@ class _SerialBoard(Elaboratable):
 TARGETS = {
     "cynthion": Target(
         name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_UsbBoard,
-        build=dict(max_width=640, max_height=512, max_roi=64, max_window=7),
+        # Windows to 7, ROI 64 and frames to 640 x 512 fit the 12F (docs/hardware.md); the
+        # defaults are measured on this build (docs/eval.md).
+        build=Build(max_width=640, max_height=512, max_roi=64, max_window=7,
+                    config=Config(k_g=7, k_r=7)),
         budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28},
         overrides={
             # LUNA's descriptor ROM (55 words) in block RAM, not logic: one EBR for ~270 LUT4.
@@ -138,7 +150,7 @@ TARGETS = {
     "ulx3s-85f": Target(
         name="ulx3s-85f", board="ULX3S (LFE5U-85F)", make_platform=_ulx3s_85f,
         make_design=_SerialBoard,
-        build=dict(max_width=2304, max_height=1152, max_roi=128, max_window=15), budget=None),
+        build=DEFAULT_BUILD, budget=None),
 }
 
 

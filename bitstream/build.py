@@ -107,7 +107,7 @@ def build(board, out_dir, *, seed=1):
     report = {
         "board": target.board,
         "device": target.device,
-        "build": target.build,
+        "build": target.build.as_dict(),
         **parse_nextpnr_report(nextpnr, target.budget),
         "bitstream": str(out_dir / f"{NAME}.bit"),
         "seconds": round(time.monotonic() - started, 1),

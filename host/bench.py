@@ -11,6 +11,7 @@ import json
 import platform
 import time
 
+from ..golden.build import Build
 from ..golden.system import System
 from .baseline import PaperPipeline
 from .scene import ENCOUNTERS, Camera, render_sequence
@@ -32,7 +33,7 @@ def _rate(step, frames, minimum_s):
             return done / elapsed
 
 
-COCOTB_BUILD = dict(max_width=64, max_height=64, max_roi=32, max_window=9)
+COCOTB_BUILD = Build(max_width=64, max_height=64, max_roi=32, max_window=9)
 COCOTB_FRAME = (40, 64)          # rows, columns
 
 
@@ -93,7 +94,7 @@ def run_bench(frames=8, minimum_s=3.0):
         "sim_mpix_per_s": sim,
         "sim_frames_per_s": sim / mpix,
         "cocotb_mpix_per_s": cocotb,
-        "cocotb_build": {**COCOTB_BUILD, "frame": list(COCOTB_FRAME)},
+        "cocotb_build": {**COCOTB_BUILD.sizes(), "frame": list(COCOTB_FRAME)},
         "sim_vs_cocotb": sim / cocotb,
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
     }

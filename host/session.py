@@ -1,18 +1,21 @@
-"""The host side of the frame protocol: configure, stream frames, collect their records.
+"""The host side of the frame protocol: ask the device what it is, configure it, stream frames,
+collect their records.
 
 :class:`Session` speaks :mod:`lanner.golden.protocol` over any
-:class:`~lanner.host.transport.Transport`, numbers its packets, keeps a few frames in flight and
-checks every record (magic, length, CRC, sequence number). An error record about one of its
-packets, a corrupt record or a silent device is a :class:`ProtocolError` with one line to show.
+:class:`~lanner.host.transport.Transport`: it reads the device's INFO (its protocol version and
+:class:`~lanner.golden.build.Build`) before it configures, numbers its packets, keeps a few frames
+in flight and checks every record (magic, length, CRC, sequence number). An error record about one
+of its packets, a corrupt record or a silent device is a :class:`ProtocolError` with one line to
+show; a device of another protocol version a :class:`VersionError`; a configuration the device's
+build cannot run a :class:`ConfigError`, raised before it is sent.
 """
 
-import struct
+from ..golden.build import check_config
+from ..golden.protocol import (ERROR_PAYLOAD, VERSION, Error, RecordError, RecordType,
+                               config_packet, decode_info, decode_record, frame_packet,
+                               info_packet, reset_packet, split_records)
 
-from ..golden.protocol import (ERROR_PAYLOAD, RECORD_HEADER, Error, RecordType, config_packet, crc16,
-                               decode_record, frame_packet, reset_packet)
-from ..golden.system import Config
-
-__all__ = ["Session", "ProtocolError"]
+__all__ = ["Session", "ProtocolError", "VersionError", "ConfigError"]
 
 
 class ProtocolError(Exception):
@@ -27,6 +30,18 @@ class ProtocolError(Exception):
     def __init__(self, message, rejected=None):
         super().__init__(message)
         self.rejected = rejected
+
+
+class VersionError(ProtocolError):
+    """The device speaks another version of the protocol."""
+
+
+class ConfigError(ValueError):
+    """A configuration the device's build cannot run: the field, its value and the limit."""
+
+
+class _Silence(ProtocolError):
+    pass
 
 
 def _error(code):
@@ -49,6 +64,12 @@ def _explain(code, detail):
     return f"{name} (detail {detail})"
 
 
+def _other_version(version):
+    return VersionError(f"the device speaks lanner protocol version {version}, this host "
+                        f"version {VERSION}: flash a bitstream of this version (or install the "
+                        f"lanner of the device's)")
+
+
 class Session:
     """Frames to records through a transport.
 
@@ -59,6 +80,13 @@ class Session:
         Seconds to wait for a record before giving up.
     in_flight : int
         Frames sent before the first of them must be answered (keeps the device busy).
+
+    Members
+    -------
+    build : Build or None
+        The device's build, once :meth:`info` has read it.
+    skipped_errors : list
+        Device errors not about this session's packets (e.g. resync): (Error, seq, detail).
     """
 
     def __init__(self, transport, timeout=10.0, in_flight=2):
@@ -66,8 +94,10 @@ class Session:
             raise ValueError(f"in_flight must be a positive integer, not {in_flight}")
         self.transport, self.timeout, self.in_flight = transport, timeout, in_flight
         self.seq = 0
-        self.received = bytearray()
-        self.skipped_errors = []        # device errors not about our packets (e.g. resync)
+        self.build = None
+        self.received = b""
+        self.records = []
+        self.skipped_errors = []
 
     def _send(self, make):
         seq = self.seq
@@ -77,43 +107,69 @@ class Session:
 
     def _next_record(self):
         """(RecordType, seq, payload) of the next record, reading as needed."""
-        while True:
-            if len(self.received) >= RECORD_HEADER.size:
-                kind, seq, length = RECORD_HEADER.unpack_from(self.received)
-                total = RECORD_HEADER.size + length + 2
-                if len(self.received) >= total:
-                    body = bytes(self.received[:total - 2])
-                    (crc,) = struct.unpack_from("<H", self.received, total - 2)
-                    del self.received[:total]
-                    try:
-                        kind = RecordType(kind)
-                    except ValueError:
-                        raise ProtocolError(f"device sent an unknown record {kind!r}") from None
-                    if crc16(body) != crc:
-                        raise ProtocolError(f"record for packet {seq} failed its CRC")
-                    return kind, seq, body[RECORD_HEADER.size:]
+        while not self.records:
+            try:
+                self.records, self.received = split_records(self.received)
+            except RecordError as error:
+                raise ProtocolError(str(error)) from None
+            if self.records:
+                break
             data = self.transport.read(self.timeout)
             if not data:
-                raise ProtocolError(f"no record from the device within {self.timeout:g} s")
+                raise _Silence(f"no record from the device within {self.timeout:g} s")
             self.received += data
+        return self.records.pop(0)
 
     def _await(self, seq, expected):
         while True:
             kind, got, payload = self._next_record()
             if kind == RecordType.ERROR:
                 code, detail = ERROR_PAYLOAD.unpack(payload)
+                if code == Error.BAD_VERSION:
+                    raise _other_version(detail)
                 if got == seq:
                     raise ProtocolError(f"device rejected packet {seq}: {_explain(code, detail)}",
                                         _error(code))
-                self.skipped_errors.append((Error(code), got, detail))
+                self.skipped_errors.append((_error(code), got, detail))
                 continue
             if got != seq or kind != expected:
                 raise ProtocolError(f"expected a {expected.name.lower()} for packet {seq}, "
                                     f"got a {kind.name.lower()} for packet {got}")
             return payload
 
-    def configure(self, config=Config()):
-        """Send a configuration (restarts the device's system) and wait for its ACK."""
+    def info(self):
+        """The device's :class:`~lanner.golden.build.Build`, from its INFO record (asked for
+        once); :class:`VersionError` for a device of another protocol version."""
+        if self.build is None:
+            try:
+                payload = self._await(self._send(info_packet), RecordType.INFO)
+            except _Silence as silence:
+                raise ProtocolError(f"{silence}, not even the INFO it was asked for (a lanner "
+                                    f"device of protocol version 1 answers none; this host "
+                                    f"speaks version {VERSION})") from None
+            try:
+                version, build = decode_info(payload)
+            except ValueError as error:
+                raise ProtocolError(f"the device's INFO record is not valid: {error}") from None
+            if build is None:
+                raise _other_version(version)
+            self.build = build
+        return self.build
+
+    def configure(self, config=None):
+        """Send a configuration (restarts the device's system) and wait for its ACK.
+
+        ``config`` None: the device build's default. One the build cannot run is a
+        :class:`ConfigError`, and nothing is sent.
+        """
+        build = self.info()
+        if config is None:
+            config = build.config
+        try:
+            check_config(config, build)
+        except ValueError as error:
+            raise ConfigError(f"the configuration does not fit the device's build: {error}") \
+                from None
         self._await(self._send(lambda seq: config_packet(config, seq)), RecordType.ACK)
 
     def reset(self):

@@ -1,14 +1,16 @@
-"""Transports: where the device runs (DESIGN §7). All of them move the same bytes.
+"""Transports: where the device runs (``docs/protocol.md``). All of them move the same bytes.
 
 A :class:`Transport` is a byte pipe to a device: :meth:`~Transport.write` host packets,
 :meth:`~Transport.read` whatever record bytes have arrived. ``golden`` runs the golden device
 (:class:`lanner.golden.top.Device`) in-process; ``sim`` runs the gateware top compiled by
 Verilator (:class:`lanner.sim.fast.FastModel`) in-process; ``usb`` is a board over pyusb
-(:mod:`lanner.host.usb`). ``sim`` and ``usb`` exchange the same bytes as ``golden``.
+(:mod:`lanner.host.usb`). ``sim`` and ``usb`` exchange the same bytes as ``golden``. ``golden`` and
+``sim`` run the :class:`~lanner.golden.build.Build` they are given; a board brings its own.
 """
 
 import abc
 
+from ..golden.build import DEFAULT_BUILD
 from ..golden.top import Device
 
 __all__ = ["Transport", "DeviceTransport", "GoldenTransport", "SimTransport", "TransportError",
@@ -57,19 +59,20 @@ class DeviceTransport(Transport):
 
 
 class GoldenTransport(DeviceTransport):
-    """The golden device (build parameters as for :class:`~lanner.golden.top.Device`)."""
+    """The golden device of a :class:`~lanner.golden.build.Build`."""
 
-    def __init__(self, **build):
-        super().__init__(Device(**build))
+    def __init__(self, build=DEFAULT_BUILD):
+        super().__init__(Device(build))
 
 
 class SimTransport(DeviceTransport):
-    """The gateware top in Verilator; the first use of a build compiles it (a few minutes)."""
+    """The gateware top of a :class:`~lanner.golden.build.Build` in Verilator; the first use of
+    a build compiles it (a minute or two)."""
 
-    def __init__(self, **build):
+    def __init__(self, build=DEFAULT_BUILD):
         from ..sim.fast import FastModel, ModelError
         try:
-            super().__init__(FastModel(**build))
+            super().__init__(FastModel(build))
         except ModelError as error:
             raise TransportError(str(error)) from None
 
@@ -84,7 +87,8 @@ class SimTransport(DeviceTransport):
         self.device.close()
 
 
-def _usb():
+def _usb(build):
+    # The board's bitstream fixes its build; the session reads it from the device.
     from .usb import UsbTransport
     return UsbTransport()
 
@@ -92,8 +96,8 @@ def _usb():
 BACKENDS = {"golden": GoldenTransport, "sim": SimTransport, "usb": _usb}
 
 
-def open_transport(backend):
-    """The transport of a ``--backend`` name, with the build's default parameters."""
+def open_transport(backend, build=DEFAULT_BUILD):
+    """The transport of a ``--backend`` name; ``golden`` and ``sim`` run ``build``."""
     if backend not in BACKENDS:
         raise TransportError(f"no {backend} backend; use one of {', '.join(BACKENDS)}")
-    return BACKENDS[backend]()
+    return BACKENDS[backend](build)

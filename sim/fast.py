@@ -6,7 +6,8 @@ A small C++ harness (:data:`HARNESS`) clocks the model: it offers the next host 
 cycle, takes every record byte, and returns once the bytes are all taken and the device asks
 for more (nothing more can happen without input).
 
-The library is built once per gateware version and build parameters, into a cache folder
+The library is built once per gateware version and :class:`~lanner.golden.build.Build`, into a
+cache folder
 (``~/.cache/lanner/fast/`` or ``$XDG_CACHE_HOME``), under a lock so parallel callers share it;
 only the library, its Verilog and the build logs are kept there.
 """
@@ -24,8 +25,7 @@ from amaranth.hdl import ClockDomain, Module
 from amaranth.lib import fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
-from ..golden.roi import MAX_ROI
-from ..golden.top import MAX_HEIGHT, MAX_WIDTH
+from ..golden.build import DEFAULT_BUILD, Build
 from .toolchain import cache_root, tool_environ, verilator_root
 
 __all__ = ["FastModel", "ModelError", "build_library", "is_built", "first_difference"]
@@ -43,7 +43,7 @@ class _FastTop(wiring.Component):
     and the top asks for more.
     """
 
-    def __init__(self, **build):
+    def __init__(self, build):
         self._build = build
         super().__init__({"clk": In(1), "i": In(stream.Signature(8)), "o_valid": Out(1),
                           "o_payload": Out(8), "hungry": Out(1)})
@@ -54,7 +54,7 @@ class _FastTop(wiring.Component):
         m = Module()
         m.domains.sync = sync = ClockDomain(reset_less=True)
         m.d.comb += sync.clk.eq(self.clk)
-        m.submodules.top = top = Top(**self._build)
+        m.submodules.top = top = Top(self._build)
         m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=4)
         m.d.comb += [
             queue.w_data.eq(self.i.payload), queue.w_en.eq(self.i.valid),
@@ -205,19 +205,21 @@ def _digest(params):
     return key.hexdigest()[:16]
 
 
-def is_built(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15):
-    """Whether the library of these build parameters is in the cache already."""
-    params = dict(max_width=max_width, max_height=max_height, max_roi=max_roi,
-                  max_window=max_window)
-    return (_cache_root() / _digest(params) / f"lib{NAME}.so").is_file()
+def _check_build(build):
+    if not isinstance(build, Build):
+        raise ValueError(f"build must be a Build, not {build!r}")
+    return build
 
 
-def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, max_window=15,
-                  cache=None):
-    """Build (or find built) the fast model's library for these build parameters; its path."""
-    params = dict(max_width=max_width, max_height=max_height, max_roi=max_roi,
-                  max_window=max_window)
-    folder = Path(cache or _cache_root()) / _digest(params)
+def is_built(build=DEFAULT_BUILD):
+    """Whether the library of this :class:`~lanner.golden.build.Build` is in the cache already."""
+    return (_cache_root() / _digest(_check_build(build)) / f"lib{NAME}.so").is_file()
+
+
+def build_library(build=DEFAULT_BUILD, cache=None):
+    """Build (or find built) the fast model's library for a
+    :class:`~lanner.golden.build.Build`; its path."""
+    folder = Path(cache or _cache_root()) / _digest(_check_build(build))
     library = folder / f"lib{NAME}.so"
     if library.is_file():
         return library
@@ -226,7 +228,7 @@ def build_library(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI, m
         fcntl.flock(lock, fcntl.LOCK_EX)
         if library.is_file():
             return library
-        source = verilog.convert(_FastTop(**params), name=NAME, emit_src=False)
+        source = verilog.convert(_FastTop(build), name=NAME, emit_src=False)
         (folder / f"{NAME}.v").write_text(source)
         (folder / "harness.cpp").write_text(HARNESS)
         jobs = str(max(1, min(os.cpu_count() or 1, 4)))
@@ -253,8 +255,8 @@ class FastModel:
 
     Parameters
     ----------
-    max_width, max_height, max_roi, max_window : int
-        Build parameters, as for :class:`lanner.golden.top.Device`.
+    build : Build
+        As for :class:`lanner.golden.top.Device`.
     quiet_limit : int, optional
         Cycles the device may work after the last byte without sending one; more, and it hung.
         By default four times the longest legitimate silence: 255 recall passes over the
@@ -262,15 +264,16 @@ class FastModel:
 
     Members
     -------
+    build : Build
     quiet_limit : int
     """
 
-    def __init__(self, max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=MAX_ROI,
-                 max_window=15, quiet_limit=None):
+    def __init__(self, build=DEFAULT_BUILD, quiet_limit=None):
         self.handle = None
-        self.quiet_limit = quiet_limit or 4 * (256 * max_roi * max_roi + max_window * max_width
-                                               + 100_000)
-        path = build_library(max_width, max_height, max_roi, max_window)
+        self.build = _check_build(build)
+        self.quiet_limit = quiet_limit or 4 * (256 * build.max_roi ** 2
+                                               + build.max_window * build.max_width + 100_000)
+        path = build_library(build)
         self.lib = ctypes.CDLL(str(path))
         self.lib.lanner_create.restype = ctypes.c_void_p
         self.lib.lanner_destroy.argtypes = [ctypes.c_void_p]
@@ -333,31 +336,36 @@ class FastModel:
 
 
 def first_difference(expected, got):
-    """Where two device byte streams first differ, in words (record, frame, field), or None."""
-    from ..golden.protocol import RECORD_HEADER, RESULT, RecordType, decode_record
+    """Where two device byte streams first differ, in words (record, frame, field), or None.
 
-    def records(data):
-        found, offset = [], 0
-        while offset + RECORD_HEADER.size <= len(data):
-            magic, seq, length = RECORD_HEADER.unpack_from(data, offset)
-            end = offset + RECORD_HEADER.size + length + 2
-            found.append((magic, seq, bytes(data[offset + RECORD_HEADER.size:end - 2]),
-                          bytes(data[offset:end])))
-            offset = end
-        return found
+    ``expected`` must be whole, valid records (a golden device's); ``got`` may be anything.
+    """
+    from ..golden.protocol import (RECORD_HEADER, RESULT, RecordError, RecordType,
+                                   decode_record, split_records)
 
     if expected == got:
         return None
-    want, have = records(expected), records(got)
-    for n, (a, b) in enumerate(zip(want, have)):
-        if a == b:
+    want, _ = split_records(expected)
+    offset = 0
+    for n, (kind, seq, payload) in enumerate(want):
+        size = RECORD_HEADER.size + len(payload) + 2
+        mine, theirs = expected[offset:offset + size], got[offset:offset + size]
+        if mine == theirs:
+            offset += size
             continue
-        where = f"record {n} (packet {a[1]})"
-        if a[0] == b[0] == RecordType.RESULT.value and len(a[2]) == len(b[2]) == RESULT.size:
-            x, y = decode_record(a[2]), decode_record(b[2])
+        if not theirs:
+            return f"{len(want)} records expected, {n} received"
+        where = f"record {n} (packet {seq})"
+        try:
+            have, _ = split_records(theirs)
+        except RecordError as error:
+            return f"{where}: expected {mine.hex()}, got {theirs.hex()} ({error})"
+        if (have and kind == have[0][0] == RecordType.RESULT
+                and len(payload) == len(have[0][2]) == RESULT.size):
+            x, y = decode_record(payload), decode_record(have[0][2])
             for field in x._fields:
                 if getattr(x, field) != getattr(y, field):
                     return (f"{where}, frame {x.frame}, field {field}: expected "
                             f"{getattr(x, field)}, got {getattr(y, field)}")
-        return f"{where}: expected {a[3].hex()}, got {b[3].hex()}"
-    return f"{len(want)} records expected, {len(have)} received"
+        return f"{where}: expected {mine.hex()}, got {theirs.hex()}"
+    return f"{len(want)} records expected, more received"

@@ -53,17 +53,18 @@ def build(component, name, build_dir):
     return VerilatorBuild(name, source, build_dir)
 
 
-def cached_build(make, name, params):
-    """The build of ``make(**params)``, made once per gateware version and parameters in the
-    user's cache (``~/.cache/lanner/cocotb/``, keyed like the fast model's), so that ``lanner
-    bench`` and the top's cocotb tests share one Verilator build."""
-    build_dir = _cache_folder(params)
+def cached_build(make, name, device_build):
+    """The Verilator build of ``make(device_build)`` (a :class:`~lanner.golden.build.Build`, e.g.
+    the top's), made once per gateware version and build in the user's cache
+    (``~/.cache/lanner/cocotb/``, keyed like the fast model's), so that ``lanner bench`` and the
+    top's cocotb tests share one Verilator build."""
+    build_dir = _cache_folder((name, device_build))
     build_dir.mkdir(parents=True, exist_ok=True)
     with open(build_dir / ".cached", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if (build_dir / name).is_file():
             return VerilatorBuild(name, build_dir / f"{name}.v", build_dir)
-        made = build(make(**params), name, build_dir)
+        made = build(make(device_build), name, build_dir)
         # Runs need only the executable; the precompiled headers and objects (~180 MB of a
         # top's build) would stay in the cache for every gateware version ever built.
         for scratch in build_dir.iterdir():
@@ -81,7 +82,7 @@ def _cache_folder(params):
 
     from .fast import _digest
 
-    key = _digest({**params, "cocotb": (cocotb.__version__, str(Path(config.libs_dir).resolve()))})
+    key = _digest((params, "cocotb", cocotb.__version__, str(Path(config.libs_dir).resolve())))
     return (cache_root() / "cocotb" / key).resolve()
 
 

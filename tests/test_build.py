@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from lanner.bitstream.boards import TARGETS, target
+from lanner.golden.build import Build
 import lanner.bitstream.build as flow
 from lanner.bitstream.build import BuildError, parse_nextpnr_report
 from lanner.host.cli import main
@@ -76,7 +77,7 @@ def test_usb_bridge_fifo_depths(depth):
 def test_usb_device_elaborates_on_cynthion():
     # The Cynthion board design with a small top, up to the build files (no synthesis): the
     # AUX port's ULPI pins are constrained, LUNA's PLL clocks both domains.
-    small = dataclasses.replace(TARGETS["cynthion"], build=dict(
+    small = dataclasses.replace(TARGETS["cynthion"], build=Build(
         max_width=32, max_height=16, max_roi=16, max_window=3))
     platform = small.platform()
     with warnings.catch_warnings():
@@ -97,7 +98,7 @@ def test_usb_device_elaborates_on_cynthion():
 
 def test_85f_comparison_elaborates():
     # The pipeline at the fast model's sizes behind the ULX3S serial port, up to the build files.
-    small = dataclasses.replace(TARGETS["ulx3s-85f"], build=dict(
+    small = dataclasses.replace(TARGETS["ulx3s-85f"], build=Build(
         max_width=32, max_height=16, max_roi=16, max_window=3))
     assert small.device == "LFE5U-85F-6BG381"
     plan = small.platform().prepare(small.design(), "lanner")

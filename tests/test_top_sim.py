@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from lanner.golden.protocol import (HEADER, RECORD_HEADER, PacketType, RecordType, decode_record,
-                                    frame_packet, packet)
+from lanner.golden.protocol import (HEADER, PacketType, RecordType, decode_record, frame_packet,
+                                    packet, split_records)
 from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.sim.fast import FastModel, ModelError, build_library, first_difference
@@ -43,13 +43,8 @@ def test_a_device_that_goes_quiet_is_an_error_not_a_hang():
 
 def results(data):
     """The decoded RESULT records of a device output."""
-    found, offset = [], 0
-    while offset < len(data):
-        magic, _, length = RECORD_HEADER.unpack_from(data, offset)
-        if magic == RecordType.RESULT.value:
-            found.append(decode_record(data[offset + RECORD_HEADER.size:][:length]))
-        offset += RECORD_HEADER.size + length + 2
-    return found
+    records, _ = split_records(data)
+    return [decode_record(payload) for kind, _, payload in records if kind == RecordType.RESULT]
 
 
 def check(model, data):
@@ -134,17 +129,17 @@ def test_cynthion_build_at_usb_rate():
     from lanner.rtl.usb import MAX_PACKET, RX_DEPTH
 
     build = TARGETS["cynthion"].build
-    camera = Camera(build["max_width"], build["max_height"], 40.0)
+    camera = Camera(build.max_width, build.max_height, 40.0)
     rendered = render_sequence(ENCOUNTERS["head-on"], camera, frames=20, fps=2.0,
                                clouds="high", seed=5)
     packets = [frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
                for n, (f, _) in enumerate(rendered)]
-    model = FastModel(**build)
+    model = FastModel(build)
     got = b"".join(model.feed(one, rate=USB_HS_BULK_RATE) for one in packets)
-    golden = Device(**build).feed(b"".join(packets))
+    golden = Device(build).feed(b"".join(packets))
     assert first_difference(golden, got) is None
     assert sum(r.detected for r in results(golden)) > 5
-    together = FastModel(**build)
+    together = FastModel(build)
     assert first_difference(golden, together.feed(b"".join(packets), rate=USB_HS_BULK_RATE)) is None
     buffered = RX_DEPTH + MAX_PACKET
     waited = {"one at a time": model.max_backlog, "back to back": together.max_backlog}

@@ -1,4 +1,4 @@
-"""The usb backend through real pyusb, against the simulated device (DESIGN §7)."""
+"""The usb backend through real pyusb, against the simulated device (docs/hardware.md)."""
 
 import json
 from importlib.metadata import version
@@ -9,6 +9,7 @@ import usb.control
 import usb.core
 import usb.util
 
+from lanner.bitstream.boards import TARGETS
 from lanner.golden.system import Config, run
 from lanner.host import usb as host_usb
 from lanner.host.cli import main
@@ -65,6 +66,20 @@ def test_session_over_usb_gives_the_golden_records():
         session = Session(transport, in_flight=3)
         session.configure(Config())
         assert list(session.run(frames)) == run(frames)
+
+
+def test_session_over_usb_of_the_cynthion_build_runs_with_its_defaults():
+    """The Cynthion's gateware (its fast model) behind the real pyusb path: the host reads its
+    build from INFO and configures it with that build's defaults."""
+    cynthion = TARGETS["cynthion"].build
+    frames, _ = moving_target(frames=9)
+    with UsbTransport(SimulatedBackend(FastModel(cynthion))) as transport:
+        session = Session(transport, in_flight=3)
+        session.configure()
+        assert session.build == cynthion
+        records = list(session.run(frames))
+    assert records == run(frames, cynthion.config, cynthion.max_roi)
+    assert sum(record.detected for record in records) >= 5
 
 
 def test_no_device_is_one_clear_error():
