@@ -47,18 +47,27 @@ def _run(args):
     from ..golden.sarse import CameraModel
     from .annotate import VideoAnnotator
     from .estimate import LEVEL, ThreatEstimator, find_scenario
+    from .config import apply_overrides, read_overrides
     from .frames import InputError, open_frames
-    from .session import ProtocolError, Session
+    from .session import ConfigError, ProtocolError, Session, VersionError
     from .transport import TransportError, open_transport
 
     video, count = None, 0
+    build = _board_build(args.board)
+    try:
+        # Checked before a minute of Verilator build for sim; for usb against the device's build.
+        overrides = read_overrides(args.config, args.set or ())
+        config = apply_overrides(build, overrides) if args.backend != "usb" else None
+    except ValueError as error:
+        print(f"lanner run: error: {error}", file=sys.stderr)
+        return 2
     if args.backend == "sim":
         from ..sim.fast import is_built
-        if not is_built():
-            print("lanner run: building the gateware top with Verilator (once; a few minutes)",
+        if not is_built(build):
+            print("lanner run: building the gateware top with Verilator (once; a minute or two)",
                   file=sys.stderr)
     try:
-        transport = open_transport(args.backend)
+        transport = open_transport(args.backend, build)
     except TransportError as error:
         print(f"lanner run: error: {error}", file=sys.stderr)
         return 2
@@ -90,7 +99,9 @@ def _run(args):
              for own in ownship), itertools.repeat(None))
 
         session, threat = Session(transport), None
-        session.configure()
+        if config is None:
+            config = _device_config(args, session.info(), overrides)
+        session.configure(config)
         video = VideoAnnotator(args.video, source.fps) if args.video else None
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with open(args.out, "w") as out:
@@ -109,6 +120,10 @@ def _run(args):
                     video.add(frame, record)
                 count = n + 1
                 _progress(count, source.count)
+    except (ConfigError, VersionError) as error:
+        # A configuration the device's build cannot run, a device of another version or build.
+        print(f"lanner run: error: {error}", file=sys.stderr)
+        return 2
     except (InputError, ProtocolError, TransportError) as error:
         _progress_end()
         kept = (f"; the {count} frame{'s' * (count > 1)} before it "
@@ -125,6 +140,29 @@ def _run(args):
     print(f"lanner run: {count} frames, results in {args.out}"
           + (f", annotated video {args.video}" if args.video else ""), file=sys.stderr)
     return 0
+
+
+def _board_build(board):
+    """The :class:`~lanner.golden.build.Build` of a ``--board`` name, the default one without."""
+    from ..bitstream.boards import target
+    from ..golden.build import DEFAULT_BUILD
+    return DEFAULT_BUILD if board is None else target(board).build
+
+
+def _device_config(args, build, overrides):
+    """The configuration for a board's own build (from its INFO): ``ConfigError`` when it is not
+    the ``--board`` named or cannot run the overrides."""
+    from .config import apply_overrides
+    from .session import ConfigError
+
+    if args.board is not None and build.sizes() != _board_build(args.board).sizes():
+        raise ConfigError(f"the device runs the build {build.sizes()}, not {args.board}'s "
+                          f"{_board_build(args.board).sizes()}")
+    try:
+        return apply_overrides(build, overrides)
+    except ValueError as error:
+        raise ConfigError(f"the configuration does not fit the device's build: {error}") \
+            from None
 
 
 def _bearing(record, width, hfov):
@@ -171,24 +209,41 @@ def _eval(args):
               file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)        # before minutes of work, not after
-    rendered, frames = evaluate_rendered(args.suite, args.seed)
-    report = {"rendered": rendered}
+    build = _board_build(args.board)
+    rendered, frames = evaluate_rendered(args.suite, args.seed, build)
+    report = {"board": args.board, "build": build.as_dict(), "rendered": rendered}
     real = args.real or _shared_data()
     if real is not None and (real / "halmstad" / "dev" / "clips").is_dir():
         limit = None if args.suite == "full" else 2
         per_clip = None if args.suite == "full" else 60
         report["halmstad_dev"], _ = evaluate_halmstad(real / "halmstad" / "dev" / "clips", limit,
-                                                      per_clip)
+                                                      per_clip, build)
     if real is not None and (real / "aot").is_dir():
-        report["aot_false_alarms"] = evaluate_aot(real / "aot")
+        report["aot_false_alarms"] = evaluate_aot(real / "aot", build=build)
     report["targets"] = targets(rendered, frames, report.get("halmstad_dev"))
     write_report(args.out, report, frames)
     overall = rendered["overall"]
-    print(f"lanner eval: rendered {overall['frames']} frames, detection rate "
+    camera = rendered["camera"]
+    real_figures = ""
+    if "halmstad_dev" in report:
+        halmstad = report["halmstad_dev"]["overall"]
+        real_figures = (f"; Halmstad dev {halmstad['frames']} frames, detection rate "
+                        f"{halmstad['detection_rate']:.2f}, false alarms per frame "
+                        f"{halmstad['false_alarms_per_frame']:.3f}")
+    print(f"lanner eval: {args.board or 'default build'}, rendered {overall['frames']} frames "
+          f"({camera['width']}x{camera['height']}), detection rate "
           f"{overall['detection_rate']:.2f}, false alarms per frame "
-          f"{overall['false_alarms_per_frame']:.2f}; goals met "
+          f"{overall['false_alarms_per_frame']:.2f}{real_figures}; goals met "
           f"{sum(t['met'] for t in report['targets'].values())} of {len(report['targets'])}; "
           f"report in {args.out / 'report.json'}", file=sys.stderr)
+    return 0
+
+
+def _config(args):
+    import json
+
+    from .config import describe
+    print(json.dumps(describe(args.board, _board_build(args.board)), indent=2))
     return 0
 
 
@@ -231,7 +286,7 @@ def _resources(args):
                 from ..bitstream.boards import target
                 from ..rtl.top import Top
                 build = target(args.board).build
-                for block, figures in blocks(Top(**build), "top", work).items():
+                for block, figures in blocks(Top(build), "top", work).items():
                     print(json.dumps({"board": args.board, "block": block, **figures}), flush=True)
                 return 0
             for label, (make, name) in kernel_table(args.max_width, args.max_roi).items():
@@ -286,11 +341,29 @@ def main(argv=None):
     demo.add_argument("--out", default="lanner-out/demo",
                       help="output folder (default: %(default)s)")
     demo.set_defaults(handler=_demo)
+    from ..bitstream.boards import TARGETS
+    from ..golden.build import DEFAULT_BUILD
+    from .config import fields_help
     run = commands.add_parser(
-        "run", help="detect and track in a video, an image or a folder of frames")
+        "run", help="detect and track in a video, an image or a folder of frames",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="configuration fields (--set NAME=VALUE, --config FILE.json), with the defaults "
+               "of the default build\n(a board's: lanner config --board NAME; Kalman noise in "
+               "raw fixed point):\n" + fields_help(DEFAULT_BUILD))
     run.add_argument("input", help="video file, image, or folder of frames (sorted by name)")
     run.add_argument("--backend", choices=["golden", "sim", "usb"], default="golden",
                      help="where the pipeline runs (default: %(default)s)")
+    run.add_argument("--board", choices=sorted(TARGETS),
+                     help="run this board's build (sizes and default configuration) in the golden "
+                          "model or the simulated gateware; with usb, the device must be this "
+                          "board's (default: the default build, 2304x2304, window 15, ROI 128; "
+                          "usb: the device's own)")
+    run.add_argument("--config", type=Path, metavar="FILE.json",
+                     help="configuration fields replacing the build's defaults (a JSON object, or "
+                          "what lanner config prints)")
+    run.add_argument("--set", action="append", metavar="NAME=VALUE",
+                     help="one configuration field (repeatable; wins over --config), e.g. "
+                          "--set k_g=11 --set c_g=14")
     run.add_argument("--out", type=Path, default=Path("results.jsonl"),
                      help="results, one JSON object per frame (default: %(default)s)")
     run.add_argument("--hfov", type=_field_of_view,
@@ -331,14 +404,21 @@ def main(argv=None):
                           help="real data folder with halmstad/ and aot/ (default: ../shared beside "
                                "the checkout, when present)")
     evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--board", choices=sorted(TARGETS),
+                          help="measure the detector as this board runs it: its build's sizes "
+                               "and default configuration (renders shrunk to its frame size)")
     evaluate.add_argument("--out", type=Path, default=Path("lanner-out/eval"))
     evaluate.set_defaults(handler=_eval)
+    config = commands.add_parser(
+        "config", help="print a board's build and default configuration as JSON (a --config file)")
+    config.add_argument("--board", choices=sorted(TARGETS),
+                        help="the board (default: the default build of the golden and sim backends)")
+    config.set_defaults(handler=_config)
     bench = commands.add_parser("bench", help="speed of each backend on 2200x1100 frames")
     bench.add_argument("--json", action="store_true", help="one JSON object on stdout")
     bench.add_argument("--seconds", type=_positive_float, default=3.0,
                        help="least time per figure (default: %(default)s)")
     bench.set_defaults(handler=_bench)
-    from ..bitstream.boards import TARGETS
     resources = commands.add_parser(
         "resources", help="synthesise each kernel alone for the ECP5 and print its cells (JSON lines)")
     resources.add_argument("--max-width", type=_positive_int, default=2304, help="frame width (default: %(default)s)")

@@ -8,6 +8,12 @@ Scoring rules (``docs/eval.md``):
   loose, never IoU); any other detection is a false alarm.
 * AOT frames (downscaled): every detection outside the approximate boxes is a false alarm; the
   boxes are not ground truth, so no detection rate is reported.
+
+Each runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner eval
+--board``): its default configuration and ROI, on frames it takes. A suite rendered larger than
+the build is rendered at the build's frame size instead, same field of view (:func:`suite_camera`);
+real frames larger than the build are shrunk by the least integer factor that fits (area
+average, as ``lanner run --downscale``).
 """
 
 import csv
@@ -18,14 +24,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..golden.build import DEFAULT_BUILD
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
 from .estimate import ThreatEstimator, ownship_of
 from .scene import ENCOUNTERS, WINGSPAN, Camera, render_sequence
 
-__all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
-           "targets", "write_report"]
+__all__ = ["SUITES", "WING_BINS", "suite_camera", "evaluate_rendered", "evaluate_halmstad",
+           "evaluate_aot", "targets", "write_report"]
 
 WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
 SUITES = {
@@ -33,6 +40,30 @@ SUITES = {
     "small": (["head-on", "crossing"], ["clear", "medium"], Camera(512, 256, 60.0), 24),
     "full": (sorted(ENCOUNTERS), ["clear", "low", "medium", "high"], Camera(1024, 512, 60.0), 90),
 }
+
+
+def suite_camera(suite, build=DEFAULT_BUILD):
+    """The suite's camera, or one of the same field of view and aspect shrunk to the build's
+    largest frame (even sizes)."""
+    camera = SUITES[suite][2]
+    scale = min(1.0, build.max_width / camera.width, build.max_height / camera.height)
+    if scale == 1.0:
+        return camera
+    return Camera(int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2,
+                  camera.hfov, camera.mount)
+
+
+def _system(build):
+    return System(build.config, build.max_roi)
+
+
+def _fit(image, build):
+    """``image`` shrunk by the least integer factor that fits ``build`` (area average)."""
+    height, width = image.shape[:2]
+    factor = max(-(-width // build.max_width), -(-height // build.max_height))
+    if factor == 1:
+        return image
+    return cv2.resize(image, (width // factor, height // factor), interpolation=cv2.INTER_AREA)
 
 
 def _bin_name(low, high):
@@ -76,13 +107,14 @@ def _detection_range(frames, bin_m=250.0):
     return farthest
 
 
-def evaluate_rendered(suite="small", seed=0):
-    """Render the suite's encounters, run the golden system, score every frame."""
-    encounters, clouds, camera, count = SUITES[suite]
+def evaluate_rendered(suite="small", seed=0, build=DEFAULT_BUILD):
+    """Render the suite's encounters, run the golden system of ``build``, score every frame."""
+    encounters, clouds, _, count = SUITES[suite]
+    camera = suite_camera(suite, build)
     per_frame, cases = [], {}
     for name in encounters:
         for level in clouds:
-            system = System()
+            system = _system(build)
             fps = count / 27.0
             threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
             frames = []
@@ -191,19 +223,23 @@ def _labels(path):
     return boxes
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None):
-    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes."""
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, build=DEFAULT_BUILD):
+    """Run the AIRPLANE clips of a Halmstad folder through the golden system of ``build``; score
+    against the labelled boxes."""
     clips = sorted(Path(clips_dir).glob("V_AIRPLANE_*.mp4"))[:limit]
     per_frame, cases = [], {}
     for clip in clips:
         boxes = _labels(clip.with_name(clip.stem + "_LABELS.csv"))
         capture = cv2.VideoCapture(str(clip))
-        system, frames, n = System(), [], 0
+        system, frames, n = _system(build), [], 0
         while frames_per_clip is None or n < frames_per_clip:
             ok, image = capture.read()
             if not ok:
                 break
-            record = system.step(image).as_json()
+            scale = image.shape[1] / (shrunk := _fit(image, build)).shape[1]
+            record = system.step(shrunk).as_json()
+            if record["detected"]:
+                record["x"], record["y"] = record["x"] * scale, record["y"] * scale
             inside = record["detected"] and any(
                 x - 1 <= record["x"] <= x + w + 1 and y - 1 <= record["y"] <= y + h + 1
                 for x, y, w, h in boxes.get(n, []))
@@ -224,8 +260,9 @@ def _clip_summary(frames):
             "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / max(len(frames), 1)}
 
 
-def evaluate_aot(aot_dir, downscale=6):
-    """False alarms on the AOT frames, downscaled (each frame as a sequence of one)."""
+def evaluate_aot(aot_dir, downscale=6, build=DEFAULT_BUILD):
+    """False alarms on the AOT frames, downscaled, through the golden system of ``build`` (each
+    frame as a sequence of two)."""
     aot_dir = Path(aot_dir)
     approx = json.loads((aot_dir / "approx_locations_NOT_GROUND_TRUTH.json").read_text())
     results = []
@@ -233,16 +270,17 @@ def evaluate_aot(aot_dir, downscale=6):
         image = cv2.imread(str(aot_dir / entry["file"]), cv2.IMREAD_GRAYSCALE)
         if image is None:
             continue
-        small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
-                           interpolation=cv2.INTER_AREA)
-        system = System()
+        small = _fit(cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
+                                interpolation=cv2.INTER_AREA), build)
+        system = _system(build)
         # Two frames: acquisition places the ROI from the first, the second is segmented.
         system.step(small)
         record = system.step(small).as_json()
         box = entry.get("approx_box")
         inside = False
         if record["detected"] and box:
-            x, y, w, h = (v / downscale for v in box)
+            scale = image.shape[1] / small.shape[1]
+            x, y, w, h = (v / scale for v in box)
             inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
         results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
     return {"frames": len(results), "downscale": downscale,
