@@ -1,4 +1,4 @@
-"""SARSE: subtended-angle relative state estimation (DESIGN §10), in floating point.
+"""SARSE: subtended-angle relative state estimation (``docs/sarse.md``), in floating point.
 
 The result records give, per frame, the intruder's image position and wingspan in pixels. With a
 pinhole camera they are the direction ``d`` of the intruder and the angle ``φ`` its wingspan

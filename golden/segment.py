@@ -1,4 +1,4 @@
-"""ROI segmentation, the twin of :mod:`lanner.rtl.segment` (DESIGN §5 step 5).
+"""ROI segmentation, the twin of :mod:`lanner.rtl.segment` (``docs/system.md`` step 7).
 
 On the captured ROI: bright and dark adaptive thresholds (window ``k``, offset ``c``), OR,
 closing (joins the parts of the target), then recall with the captured binary ROI as marker

@@ -1,4 +1,4 @@
-"""The per-frame system of DESIGN §5 and its extensions, in the gateware's exact integer arithmetic.
+"""The per-frame system of ``docs/system.md``, in the gateware's exact integer arithmetic.
 
 For every frame: global adaptive threshold → gate (sky rows while acquiring, the ROI while
 tracking) → gated centroid and blob table → ROI capture (the window was fixed before the frame)
@@ -112,7 +112,7 @@ class Record(NamedTuple):
     prediction: tuple
 
     def as_json(self):
-        """The DESIGN §9 result fields plus everything else, JSON-ready."""
+        """The results.jsonl fields of ``docs/system.md`` (Record), JSON-ready."""
         scale = 1 << F_POS
         return {
             "frame": self.frame,

@@ -1,4 +1,4 @@
-"""The ``usb`` transport: a board over pyusb (DESIGN §7).
+"""The ``usb`` transport: a board over pyusb (``docs/hardware.md``).
 
 :class:`UsbTransport` finds the device by VID/PID (:mod:`lanner.rtl.usb`), claims its interface,
 writes host packets to the bulk OUT endpoint and keeps a reader thread on the bulk IN endpoint

@@ -1,4 +1,4 @@
-"""A pyusb backend that presents a simulated lanner device (DESIGN §7).
+"""A pyusb backend that presents a simulated lanner device (``docs/hardware.md``).
 
 :class:`SimulatedBackend` implements :class:`usb.backend.IBackend`: pyusb enumerates, configures
 and talks to it exactly as to libusb, so :class:`lanner.host.usb.UsbTransport` runs its real

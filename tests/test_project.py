@@ -61,3 +61,24 @@ def test_yowasp_tools_are_named_for_amaranth():
     env = tool_environ({"PATH": os.environ["PATH"]})
     for variable in ("YOSYS", "NEXTPNR_ECP5", "ECPPACK"):
         assert "yowasp" in Path(env[variable]).name
+
+
+def test_protocol_tables_are_the_field_tables():
+    """docs/protocol.md's field tables are lanner.golden.fields' own; regenerate them with
+    `python -m lanner.golden.fields docs/protocol.md`."""
+    from lanner.golden.fields import update_markdown
+
+    page = (REPO / "docs" / "protocol.md").read_text()
+    assert page.count("<!-- fields: ") == 3
+    assert update_markdown(page) == page, "docs/protocol.md's tables differ from the field tables"
+
+
+def test_the_repository_cites_its_own_docs_not_a_design_page_it_lacks():
+    """The founders' design page is not in the repository: docs/ own the design."""
+    citation = re.compile(r"DESIGN(\s*§|'s\b|\.md)")
+    paths = [REPO / "README.md", REPO / "pyproject.toml", REPO / ".ci" / "run",
+             *(path for folder in ("golden", "rtl", "sim", "bitstream", "host", "tests", "docs")
+               for path in sorted((REPO / folder).rglob("*")) if path.suffix in (".py", ".md"))]
+    cited = [f"{path.relative_to(REPO)}:{n}" for path in paths
+             for n, line in enumerate(path.read_text().splitlines(), 1) if citation.search(line)]
+    assert not cited, f"cites DESIGN: {cited}"
