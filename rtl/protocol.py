@@ -218,10 +218,11 @@ class PacketDecoder(wiring.Component):
         matched = Signal(range(len(MAGIC) + 1))
         count = Signal(range(max(HEADER.size, TRAILER.size, CONFIG.size) + 1))
         skipped = Signal(32)            # bytes dropped while hunting, not yet reported
-        skip = Signal(33)               # bytes of a rejected packet still to drop
-        remaining = Signal(32)          # payload bytes still to come
+        # Payload bytes still to come, or bytes of a rejected packet still to drop.
+        remaining = Signal(33)
+        # The header's CRC, then the payload's: one CRC step serves both.
         crc = Signal(16)
-        payload_crc = Signal(16)
+        next_crc = crc16_byte(crc, byte)
 
         is_frame = head.kind == PacketType.FRAME
         is_config = head.kind == PacketType.CONFIG
@@ -289,11 +290,11 @@ class PacketDecoder(wiring.Component):
                             m.next = _State.OTHER_VERSION
                     with m.Elif(byte == Array(MAGIC)[matched]):
                         m.d.sync += matched.eq(matched + 1)
-                    with m.Elif(byte == MAGIC[0]):
-                        # The magic has no repeated byte: a mismatch can only restart at its first.
-                        m.d.sync += [skipped.eq(skipped + matched), matched.eq(1)]
                     with m.Else():
-                        m.d.sync += [skipped.eq(skipped + matched + 1), matched.eq(0)]
+                        # The magic has no repeated byte: a mismatch can only restart at its first.
+                        restart = byte == MAGIC[0]
+                        m.d.sync += [skipped.eq(skipped + matched + ~restart),
+                                     matched.eq(restart)]
 
             with m.State(_State.OTHER_VERSION):
                 # Its header may be laid out otherwise: say so and hunt on after its magic.
@@ -316,7 +317,7 @@ class PacketDecoder(wiring.Component):
                         count.eq(count + 1),
                     ]
                     with m.If(less_than(count, HEADER.size - 2)):
-                        m.d.sync += crc.eq(crc16_byte(crc, byte))
+                        m.d.sync += crc.eq(next_crc)
                     with m.If(count == HEADER.size - 1):
                         m.d.sync += settling.eq(1)
                         m.next = _State.CHECK
@@ -342,13 +343,13 @@ class PacketDecoder(wiring.Component):
                                       Mux(problem == Error.OVERSIZE,
                                           Cat(head.height, head.width), 0))
                     with m.If(self.events.ready):
-                        m.d.sync += skip.eq(head.length + TRAILER.size)
+                        m.d.sync += remaining.eq(head.length + TRAILER.size)
                         m.next = _State.SKIP
                 with m.Else():
                     m.d.comb += [event.kind.eq(EventKind.FRAME), event.seq.eq(head.seq),
                                  self.events.valid.eq(is_frame)]
                     with m.If(self.events.ready | ~is_frame):
-                        m.d.sync += [remaining.eq(head.length), payload_crc.eq(0xFFFF), count.eq(0),
+                        m.d.sync += [remaining.eq(head.length), crc.eq(0xFFFF), count.eq(0),
                                      col.eq(0), row.eq(0), channel.eq(0)]
                         with m.If(is_reset | is_info):
                             m.next = _State.TRAILER
@@ -358,8 +359,8 @@ class PacketDecoder(wiring.Component):
             with m.State(_State.SKIP):
                 m.d.comb += want.eq(1)
                 with m.If(take):
-                    m.d.sync += skip.eq(skip - 1)
-                    with m.If(skip == 1):
+                    m.d.sync += remaining.eq(remaining - 1)
+                    with m.If(remaining == 1):
                         m.d.sync += hunt()
                         m.next = _State.HUNT
 
@@ -370,8 +371,7 @@ class PacketDecoder(wiring.Component):
                     pixels.valid.eq(pixel_out & (replay | self.i.valid)),
                 ]
                 with m.If(take):
-                    m.d.sync += [remaining.eq(remaining - 1),
-                                 payload_crc.eq(crc16_byte(payload_crc, byte))]
+                    m.d.sync += [remaining.eq(remaining - 1), crc.eq(next_crc)]
                     with m.If(is_config):
                         m.d.sync += [staged.as_value().word_select(count, 8).eq(byte),
                                      count.eq(count + 1)]
@@ -400,7 +400,7 @@ class PacketDecoder(wiring.Component):
                 # The trailer's and the configuration's checks are registered first, as the
                 # header's are (timing): the controller branches on the event's kind.
                 with m.If(settling):
-                    m.d.sync += [settling.eq(0), good.eq(trailer == Cat(_le(END), payload_crc)),
+                    m.d.sync += [settling.eq(0), good.eq(trailer == Cat(_le(END), crc)),
                                  config_ok.eq(self._config_ok(staged))]
                 m.d.comb += [self.events.valid.eq(~settling), event.seq.eq(head.seq)]
                 with m.If(is_frame):
