@@ -131,7 +131,9 @@ class Blobs(wiring.Component):
         label = unsigned(ceil_log2(labels))
         max_runs = (width + 1) // 2
         run_layout = data.StructLayout({"start": column, "stop": column, "label": label})
-        entry_layout = data.StructLayout({"moments": moments, "parent": label, "line": line})
+        # A root's entry was last written on the line whose end is checked or the one before,
+        # so the line's parity tells them apart (a table of 126 bits fits one EBR fewer).
+        entry_layout = data.StructLayout({"moments": moments, "parent": label, "line": 1})
         event_layout = data.StructLayout({
             "first": 1, "run": 1, "start": column, "stop": column, "eol": 1, "eof": 1,
             "y": line, "max_side": 8, "min_count": 16})     # the last two: the frame's, at sof
@@ -299,13 +301,13 @@ class Blobs(wiring.Component):
                         ]
                     m.next = _State.SCAN_READ
                 with m.Elif(ret == _Return.COMPLETE):
-                    with m.If(found.line != mark):
+                    with m.If(found.line != mark[0]):
                         # No run of this line continued the blob: it is complete.
                         fm = found.moments
                         m.d.sync += completed.eq(fm)
                         m.d.comb += [
                             table_w.addr.eq(find), table_w.en.eq(1),
-                            table_w.data.eq(Cat(fm, find, mark)),     # reported: not again
+                            table_w.data.eq(Cat(fm, find, mark[0])),  # reported: not again
                             free.w_en.eq(1), free.w_data.eq(find),
                         ]
                         m.next = _State.JUDGE
@@ -332,7 +334,7 @@ class Blobs(wiring.Component):
                             m.d.sync += fresh_label.eq(fresh_label + 1)
                     m.d.comb += [
                         table_w.addr.eq(label_now), table_w.en.eq(1),
-                        table_w.data.eq(Cat(acc, label_now, ev.y)),
+                        table_w.data.eq(Cat(acc, label_now, ev.y[0])),
                         runs_w.addr.eq(base(~bank) + here), runs_w.en.eq(1),
                         runs_w.data.eq(Cat(ev.start, ev.stop, label_now)),
                     ]
