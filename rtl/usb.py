@@ -40,8 +40,10 @@ PRODUCT = "lanner sense-and-avoid front end"
 # Bytes buffered between the endpoints and the core. RX covers what arrives at the full bulk
 # rate while the pipeline finishes a frame (its ROI work, its record) before it takes the next
 # one's bytes: 10.7 KB waited with frames back to back in the slow test (docs/hardware.md).
+# TX only crosses clocks: LUNA's IN endpoint buffers two packets behind it, and 16 bytes fit
+# LUT RAM where 256 took a block RAM.
 RX_DEPTH = 16384
-TX_DEPTH = 256
+TX_DEPTH = 16
 
 
 def descriptors(serial=None):
