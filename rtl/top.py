@@ -280,7 +280,20 @@ class Top(wiring.Component):
         centre_y = Signal(signed(20))
         span = Signal(signed(20))
 
-        half_px = 1 << (F_POS - 1)
+        def rounded(value):
+            """``(value + 2**(F_POS - 1)) >> F_POS``, as an increment of the upper half: no carry
+            through the lower (area)."""
+            return value[F_POS:].as_signed() + value[F_POS - 1]
+
+        # The silhouette's Σ·2^(F_POS+1) + n: n fits below the shifted sum, so no adder.
+        assert len(silhouette.count) <= F_POS + 1
+
+        def silhouette_numerator(total):
+            return Cat(silhouette.count, C(0, F_POS + 1 - len(silhouette.count)), total)
+
+        # x and y are placed in turn by one adder: the ROI's origin plus the quotient.
+        origin = Signal.like(stored.x)
+        placed = (origin << F_POS) + divider.quotient
         half_max = (roi - 1) // 2
         wanted_half = Signal(signed(21))
         m.d.comb += wanted_half.eq((span >> 1) + cfg.margin)
@@ -353,8 +366,7 @@ class Top(wiring.Component):
                         m.next = _State.DROP
                     with m.Elif(measured):
                         m.d.comb += [divider.start.eq(1),
-                                     divider.numerator.eq((silhouette.sum_x << (F_POS + 1))
-                                                          + n_pixels),
+                                     divider.numerator.eq(silhouette_numerator(silhouette.sum_x)),
                                      divider.denominator.eq(n_pixels << 1)]
                         m.next = _State.MEASURE_X
                     with m.Else():
@@ -368,16 +380,17 @@ class Top(wiring.Component):
                     m.next = _State.IDLE
 
             with m.State(_State.MEASURE_X):
+                m.d.comb += origin.eq(stored.x)
                 with m.If(~divider.busy):
-                    m.d.sync += x.eq((stored.x << F_POS) + divider.quotient)
+                    m.d.sync += x.eq(placed)
                     m.d.comb += [divider.start.eq(1),
-                                 divider.numerator.eq((silhouette.sum_y << (F_POS + 1))
-                                                      + n_pixels),
+                                 divider.numerator.eq(silhouette_numerator(silhouette.sum_y)),
                                  divider.denominator.eq(n_pixels << 1)]
                     m.next = _State.MEASURE_Y
             with m.State(_State.MEASURE_Y):
+                m.d.comb += origin.eq(stored.y)
                 with m.If(~divider.busy):
-                    m.d.sync += y.eq((stored.y << F_POS) + divider.quotient)
+                    m.d.sync += y.eq(placed)
                     m.next = _State.FILTER
 
             with m.State(_State.FILTER):
@@ -395,10 +408,9 @@ class Top(wiring.Component):
             with m.State(_State.NEXT_ROI):
                 with m.If(still):
                     m.d.sync += [
-                        centre_x.eq((prediction.x + half_px) >> F_POS),
-                        centre_y.eq((prediction.y + half_px) >> F_POS),
-                        span.eq(Mux((prediction.wing + half_px)[-1], 0,
-                                    (prediction.wing + half_px) >> F_POS)),
+                        centre_x.eq(rounded(prediction.x)),
+                        centre_y.eq(rounded(prediction.y)),
+                        span.eq(Mux(rounded(prediction.wing)[-1], 0, rounded(prediction.wing))),
                     ]
                     m.next = _State.ASSEMBLE
                 with m.Elif(blob.count != 0):
