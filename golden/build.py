@@ -82,6 +82,10 @@ class Build:
         check_config(config, self)
         object.__setattr__(self, "config", config)
 
+    def __str__(self):
+        return (f"frames to {self.max_width}x{self.max_height}, ROI {self.max_roi}, window "
+                f"{self.max_window}")
+
     def sizes(self):
         """The build parameters but the configuration: name → int, in INFO's order."""
         return {field.name: getattr(self, field.name) for field in fields.BUILD_FIELDS}

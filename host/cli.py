@@ -122,6 +122,7 @@ def _run(args):
                 _progress(count, source.count)
     except (ConfigError, VersionError) as error:
         # A configuration the device's build cannot run, a device of another version or build.
+        _progress_end()
         print(f"lanner run: error: {error}", file=sys.stderr)
         return 2
     except (InputError, ProtocolError, TransportError) as error:
@@ -156,8 +157,8 @@ def _device_config(args, build, overrides):
     from .session import ConfigError
 
     if args.board is not None and build.sizes() != _board_build(args.board).sizes():
-        raise ConfigError(f"the device runs the build {build.sizes()}, not {args.board}'s "
-                          f"{_board_build(args.board).sizes()}")
+        raise ConfigError(f"the device's build ({build}) is not {args.board}'s "
+                          f"({_board_build(args.board)})")
     try:
         return apply_overrides(build, overrides)
     except ValueError as error:
@@ -227,9 +228,10 @@ def _eval(args):
     real_figures = ""
     if "halmstad_dev" in report:
         halmstad = report["halmstad_dev"]["overall"]
+        rate = halmstad["detection_rate"]
         real_figures = (f"; Halmstad dev {halmstad['frames']} frames, detection rate "
-                        f"{halmstad['detection_rate']:.2f}, false alarms per frame "
-                        f"{halmstad['false_alarms_per_frame']:.3f}")
+                        f"{'none labelled' if rate is None else format(rate, '.2f')}, false "
+                        f"alarms per frame {halmstad['false_alarms_per_frame']:.3f}")
     print(f"lanner eval: {args.board or 'default build'}, rendered {overall['frames']} frames "
           f"({camera['width']}x{camera['height']}), detection rate "
           f"{overall['detection_rate']:.2f}, false alarms per frame "

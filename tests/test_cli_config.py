@@ -122,7 +122,8 @@ def test_usb_takes_the_build_from_the_device(frames, tmp_path, monkeypatch, caps
     for args, message in [
             (["--set", "k_g=9"], "the configuration does not fit the device's build: k_g must be "
                                  "an odd integer from 3 to 7 (max_window 7), not 9"),
-            (["--board", "ulx3s-85f"], "the device runs the build")]:
+            (["--board", "ulx3s-85f"], "the device's build (frames to 640x512, ROI 64, window 7) "
+                                       "is not ulx3s-85f's (frames to 2304x2304")]:
         assert main(["run", str(folder), "--backend", "usb", *args, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert err[-1].startswith("lanner run: error: ") and message in err[-1], err
