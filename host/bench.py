@@ -19,6 +19,7 @@ import time
 
 import cv2
 
+from ..golden.build import Build
 from ..golden.system import REFERENCE, System
 from .baseline import PaperPipeline
 from .scene import ENCOUNTERS, Camera, render_sequence
@@ -78,7 +79,7 @@ def _golden_figures(colour, gray, minimum_s):
     }
 
 
-COCOTB_BUILD = dict(max_width=64, max_height=64, max_roi=32, max_window=9)
+COCOTB_BUILD = Build(max_width=64, max_height=64, max_roi=32, max_window=9)
 COCOTB_FRAME = (40, 64)          # rows, columns
 
 
@@ -170,7 +171,7 @@ def run_bench(frames=8, minimum_s=3.0):
         "sim_mpix_per_s": sim,
         "sim_frames_per_s": sim / mpix,
         "cocotb_mpix_per_s": cocotb,
-        "cocotb_build": {**COCOTB_BUILD, "frame": list(COCOTB_FRAME)},
+        "cocotb_build": {**COCOTB_BUILD.sizes(), "frame": list(COCOTB_FRAME)},
         "sim_vs_cocotb": sim / cocotb,
         "eval_serial_frames_per_s": eval_serial,
         "eval_engine_frames_per_s": eval_engine,

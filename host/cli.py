@@ -51,7 +51,8 @@ def _demo(args):
 def _run(args):
     from .run import run
 
-    return run(args.input, args.out, backend=args.backend, hfov=args.hfov, fps=args.fps,
+    return run(args.input, args.out, backend=args.backend, board=args.board,
+               config_file=args.config, settings=args.set or (), hfov=args.hfov, fps=args.fps,
                kind=args.filter, video=args.video, pixels=args.pixels, downscale=args.downscale,
                stall_s=args.stall_timeout)
 
@@ -73,6 +74,7 @@ def _scene(args):
 
 def _eval(args):
     from .datasets import DatasetError
+    from .config import board_build
     from .engine import Engine, EngineError
     from .evalrun import plan, run
 
@@ -85,7 +87,7 @@ def _eval(args):
     real = args.real or (None if args.halmstad or args.aot else _shared_data())
     try:
         work = plan(args.suite, args.seed, real, args.halmstad, args.aot, args.downscale,
-                    render=not args.no_render)
+                    render=not args.no_render, build=board_build(args.board), board=args.board)
     except DatasetError as error:
         print(f"lanner eval: error: {error}", file=sys.stderr)
         return 2
@@ -112,7 +114,7 @@ def _eval(args):
     failed = report["failed_units"]
     for name, reason in failed.items():
         print(f"lanner eval: {name}: {reason}", file=sys.stderr)
-    print(f"lanner eval: {_eval_summary(report)}; "
+    print(f"lanner eval: {args.board + ': ' if args.board else ''}{_eval_summary(report)}; "
           + (f"{len(failed)} of {len(work.units)} units failed; " if failed else "")
           + f"report in {args.out / 'report.json'}", file=sys.stderr)
     return 1 if failed else 0
@@ -125,8 +127,9 @@ def _eval_summary(report):
 
     parts = []
     if "rendered" in report:
-        overall = report["rendered"]["overall"]
-        parts.append(f"rendered {overall['frames']} frames, detection rate "
+        overall, camera = report["rendered"]["overall"], report["rendered"]["camera"]
+        parts.append(f"rendered {overall['frames']} frames ({camera['width']}x{camera['height']}), "
+                     f"detection rate "
                      f"{figure(overall['detection_rate'], '.2f')}, false alarms per frame "
                      f"{figure(overall['false_alarms_per_frame'], '.2f')}")
     for name, field in report["field"].items():
@@ -145,6 +148,14 @@ def _units_progress(done, total, width=30):
         filled = width * done // max(total, 1)
         print(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} units", end="",
               file=sys.stderr, flush=True)
+
+
+def _config(args):
+    import json
+
+    from .config import board_build, describe
+    print(json.dumps(describe(args.board, board_build(args.board)), indent=2))
+    return 0
 
 
 def _bench(args):
@@ -187,7 +198,7 @@ def _resources(args):
                 from ..bitstream.boards import target
                 from ..rtl.top import Top
                 build = target(args.board).build
-                for block, figures in blocks(Top(**build), "top", work).items():
+                for block, figures in blocks(Top(build), "top", work).items():
                     print(json.dumps({"board": args.board, "block": block, **figures}), flush=True)
                 return 0
             for label, (make, name) in kernel_table(args.max_width, args.max_roi).items():
@@ -240,6 +251,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser():
     from ..bitstream.boards import TARGETS
+    from ..golden.build import DEFAULT_BUILD
+    from .config import fields_help
     from .estimate import FIELD_OF_VIEW, FRAME_RATE
     from .scene import CLOUDS, ENCOUNTERS
 
@@ -256,12 +269,27 @@ def _parser():
     demo.set_defaults(handler=_demo)
     run = commands.add_parser(
         "run", help="detect and track in a video, an image, a folder of frames, a camera or a "
-                    "stream")
+                    "stream",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="configuration fields (--set NAME=VALUE, --config FILE.json), with the defaults "
+               "of the default build\n(a board's: lanner config --board NAME; Kalman noise in "
+               "raw fixed point):\n" + fields_help(DEFAULT_BUILD))
     run.add_argument("input", help="video file, image, folder of frames (sorted by name), scene "
                                    "folder, camera (/dev/videoN or its index N) or stream URL "
                                    "(rtsp://, http://, ...)")
     run.add_argument("--backend", choices=["golden", "sim", "usb"], default="golden",
                      help="where the pipeline runs (default: %(default)s)")
+    run.add_argument("--board", choices=sorted(TARGETS),
+                     help="run this board's build (sizes and default configuration) in the golden "
+                          "model or the simulated gateware; with usb, the device must be this "
+                          "board's (default: the default build, 2304x2304, window 15, ROI 128; "
+                          "usb: the device's own)")
+    run.add_argument("--config", type=Path, metavar="FILE.json",
+                     help="configuration fields replacing the build's defaults (a JSON object, or "
+                          "what lanner config prints)")
+    run.add_argument("--set", action="append", metavar="NAME=VALUE",
+                     help="one configuration field (repeatable; wins over --config), e.g. "
+                          "--set k_g=11 --set c_g=14")
     run.add_argument("--out", type=Path, default=Path("results.jsonl"),
                      help="results, one JSON object per frame, or - for standard output; "
                           "written to OUT.partial and moved over OUT when the run ends "
@@ -325,6 +353,9 @@ def _parser():
                                "given)")
     evaluate.add_argument("--seed", type=_non_negative_int, default=0,
                           help="seed of the renders' clouds and noise (default: %(default)s)")
+    evaluate.add_argument("--board", choices=sorted(TARGETS),
+                          help="measure the detector as this board runs it: its build's sizes "
+                               "and default configuration (renders shrunk to its frame size)")
     evaluate.add_argument("--out", type=Path, default=Path("lanner-out/eval"),
                           help="output folder: report.json and plots (default: %(default)s)")
     evaluate.add_argument("--halmstad", metavar="PATH_OR_URL",
@@ -350,6 +381,11 @@ def _parser():
                           help="keep the results of units already in OUT/units/ from a run with "
                                "the same arguments, and run only the others")
     evaluate.set_defaults(handler=_eval)
+    config = commands.add_parser(
+        "config", help="print a board's build and default configuration as JSON (a --config file)")
+    config.add_argument("--board", choices=sorted(TARGETS),
+                        help="the board (default: the default build of the golden and sim backends)")
+    config.set_defaults(handler=_config)
     bench = commands.add_parser("bench", help="speed of each backend on 2200x1100 frames")
     bench.add_argument("--json", action="store_true", help="one JSON object on stdout")
     bench.add_argument("--seconds", type=_positive_float, default=3.0,

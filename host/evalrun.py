@@ -4,11 +4,13 @@ report beside the field's metrics.
 Units, one per frame sequence (the golden system's state runs through a sequence): the rendered
 suite's cases (``rendered/ENCOUNTER/CLOUDS``), the Halmstad clips (``halmstad_dev/CLIP`` from the
 shared data, ``halmstad/CLIP`` from ``--halmstad``), the AOT flights (``aot/FLIGHT``), and the
-shared AOT frames' false-alarm check (``aot_false_alarms``, one unit).
+shared AOT frames' false-alarm check (``aot_false_alarms``, one unit). All of them run the
+golden system of the plan's :class:`~lanner.golden.build.Build` (``lanner eval --board``).
 """
 
 from typing import NamedTuple
 
+from ..golden.build import DEFAULT_BUILD
 from . import evaluate
 from .datasets import DatasetError
 from .engine import Unit
@@ -26,12 +28,15 @@ class Plan(NamedTuple):
     units: list
     suite: str
     datasets: dict          # report key → unit name prefix
+    build: object = DEFAULT_BUILD
+    board: str = None       # the board whose build it is, for the report
 
 
-def plan(suite="small", seed=0, real=None, halmstad=None, aot=None, downscale=1, render=True):
-    """The units of an evaluation: the rendered ``suite`` (unless not ``render``), the shared
-    ``real`` data folder's (a path, or None), a Halmstad folder and an AOT root (paths or fsspec
-    URLs, or None). Raises :class:`~lanner.host.datasets.DatasetError` when a named data set
+def plan(suite="small", seed=0, real=None, halmstad=None, aot=None, downscale=1, render=True,
+         build=DEFAULT_BUILD, board=None):
+    """The units of an evaluation of ``build``'s detector: the rendered ``suite`` (unless not
+    ``render``), the shared ``real`` data folder's (a path, or None), a Halmstad folder and an
+    AOT root (paths or fsspec URLs, or None). Raises :class:`~lanner.host.datasets.DatasetError` when a named data set
     cannot be listed."""
     units, datasets = [], {}
 
@@ -40,22 +45,23 @@ def plan(suite="small", seed=0, real=None, halmstad=None, aot=None, downscale=1,
         units.extend(Unit(f"{prefix}/{name}", function, kwargs) for name, kwargs in listed)
 
     if render:
-        add("rendered", "rendered", evaluate.render_case, evaluate.rendered_units(suite, seed))
+        add("rendered", "rendered", evaluate.render_case, evaluate.rendered_units(suite, seed, build))
     clips = real / "halmstad" / "dev" / "clips" if real is not None else None
     if clips is not None and clips.is_dir():
         limit, per_clip = (None, None) if suite == "full" else (2, 60)
         add("halmstad_dev", "halmstad_dev", evaluate.halmstad_clip,
-            evaluate.halmstad_units(str(clips), limit, per_clip))
+            evaluate.halmstad_units(str(clips), limit, per_clip, build=build))
     if real is not None and (real / "aot").is_dir():
         datasets["aot_false_alarms"] = "aot_false_alarms"
         units.append(Unit("aot_false_alarms", evaluate.evaluate_aot,
-                          {"aot_dir": str(real / "aot")}))
+                          {"aot_dir": str(real / "aot"),
+                           "build": evaluate.build_values(build)}))
     if halmstad is not None:
         add("halmstad", "halmstad", evaluate.halmstad_clip,
-            evaluate.halmstad_units(halmstad, pattern="*.mp4"))
+            evaluate.halmstad_units(halmstad, pattern="*.mp4", build=build))
     if aot is not None:
-        add("aot", "aot", evaluate.aot_flight, evaluate.aot_units(aot, downscale))
-    return Plan(units, suite, datasets)
+        add("aot", "aot", evaluate.aot_flight, evaluate.aot_units(aot, downscale, build))
+    return Plan(units, suite, datasets, build, board)
 
 
 def _field(results, targets):
@@ -88,9 +94,11 @@ def merge(plan, results):
         return {name[len(prefix) + 1:]: result for name, result in results.items()
                 if prefix and name.startswith(f"{prefix}/")}
 
-    report, field, rendered_frames = {}, {}, []
+    report = {"board": plan.board, "build": plan.build.as_dict()}
+    field, rendered_frames = {}, []
     if of("rendered"):
-        report["rendered"], rendered_frames = evaluate.merge_rendered(plan.suite, of("rendered"))
+        report["rendered"], rendered_frames = evaluate.merge_rendered(plan.suite, of("rendered"),
+                                                                    plan.build)
         field["rendered"] = _field(of("rendered"), _rendered_targets)
     for key in ("halmstad_dev", "halmstad"):
         if of(key):

@@ -14,6 +14,13 @@ Each data set's work comes as independent units, one per frame sequence (``*_uni
 ``render_case``, ``halmstad_clip`` and ``aot_flight`` run one), merged in the units' order
 (``merge_*``), so that :mod:`lanner.host.engine` can run them anywhere; ``evaluate_*`` run them
 here, one after another.
+
+Each runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner eval
+--board``): its default configuration and ROI, on frames it takes. A suite rendered larger than
+the build is rendered at the build's frame size instead, same field of view (:func:`suite_camera`);
+real frames larger than the build are shrunk by the least integer factor that fits (area
+average, as ``lanner run --downscale``). Units carry the build as plain values
+(:func:`build_values`), so that their fingerprints and workers see it.
 """
 
 import itertools
@@ -24,6 +31,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..golden.build import DEFAULT_BUILD, Build, config_from_values, config_values
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
@@ -33,7 +41,7 @@ from .estimate import ThreatEstimator, ownship_of
 from .metrics import aot_match, detection_box
 from .scene import CLOUDS, ENCOUNTERS, WINGSPAN, Camera, render_sequence
 
-__all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
+__all__ = ["SUITES", "WING_BINS", "suite_camera", "build_values", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
            "targets", "write_report", "rendered_units", "render_case", "merge_rendered",
            "halmstad_units", "halmstad_clip", "merge_clips", "aot_units", "aot_flight"]
 
@@ -43,6 +51,38 @@ SUITES = {
     "small": (["head-on", "crossing"], ["clear", "medium"], Camera(512, 256, 60.0), 24),
     "full": (sorted(ENCOUNTERS), ["clear", "low", "medium", "high"], Camera(1024, 512, 60.0), 90),
 }
+
+
+def suite_camera(suite, build=DEFAULT_BUILD):
+    """The suite's camera, or one of the same field of view and aspect shrunk to the build's
+    largest frame (even sizes)."""
+    camera = SUITES[suite][2]
+    scale = min(1.0, build.max_width / camera.width, build.max_height / camera.height)
+    if scale == 1.0:
+        return camera
+    return Camera(int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2,
+                  camera.hfov, camera.mount)
+
+
+def build_values(build=DEFAULT_BUILD):
+    """``build`` as a unit's keyword argument: its sizes and its flat default configuration."""
+    return {"sizes": build.sizes(), "config": config_values(build.config)}
+
+
+def _system(values):
+    """The golden system of a build given by :func:`build_values` (None: the default build)."""
+    build = DEFAULT_BUILD if values is None else Build(
+        **values["sizes"], config=config_from_values(values["config"]))
+    return System(build.config, build.max_roi), build
+
+
+def _fit(image, build):
+    """``image`` shrunk by the least integer factor that fits ``build`` (area average)."""
+    height, width = image.shape[:2]
+    factor = max(-(-width // build.max_width), -(-height // build.max_height))
+    if factor == 1:
+        return image
+    return cv2.resize(image, (width // factor, height // factor), interpolation=cv2.INTER_AREA)
 
 
 def _bin_name(low, high):
@@ -86,22 +126,23 @@ def _detection_range(frames, bin_m=250.0):
     return farthest
 
 
-def rendered_units(suite="small", seed=0):
-    """The suite's independent units, one per encounter and cloud level: (case name, keyword
-    arguments of :func:`render_case`)."""
-    encounters, clouds, camera, count = SUITES[suite]
+def rendered_units(suite="small", seed=0, build=DEFAULT_BUILD):
+    """The suite's independent units, one per encounter and cloud level, as ``build`` runs
+    them: (case name, keyword arguments of :func:`render_case`)."""
+    encounters, clouds, _, count = SUITES[suite]
+    camera = suite_camera(suite, build)
     return [(f"{name}/{level}", {"encounter": name, "clouds": level, "width": camera.width,
                                  "height": camera.height, "hfov": camera.hfov, "count": count,
-                                 "seed": seed})
+                                 "seed": seed, "build": build_values(build)})
             for name in encounters for level in clouds]
 
 
-def render_case(encounter, clouds, width, height, hfov, count, seed, crops=32):
-    """One encounter in one cloud level, rendered, run through the golden system and scored
-    frame by frame: ``{"fps", "frames"}``. Only the first ``crops`` hits and misses keep a crop
-    (the report's montages show no more)."""
+def render_case(encounter, clouds, width, height, hfov, count, seed, build=None, crops=32):
+    """One encounter in one cloud level, rendered, run through the golden system of ``build``
+    (:func:`build_values`) and scored frame by frame: ``{"fps", "frames"}``. Only the first
+    ``crops`` hits and misses keep a crop (the report's montages show no more)."""
     name, level, camera = encounter, clouds, Camera(width, height, hfov)
-    system = System()
+    system, _ = _system(build)
     fps = count / 27.0
     threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
     frames, kept = [], {True: 0, False: 0}
@@ -120,10 +161,10 @@ def render_case(encounter, clouds, width, height, hfov, count, seed, crops=32):
     return {"fps": fps, "frames": frames}
 
 
-def merge_rendered(suite, cases):
+def merge_rendered(suite, cases, build=DEFAULT_BUILD):
     """The suite's report and frames from its cases' :func:`render_case` results
     ({case name: result}, in the order of :func:`rendered_units`)."""
-    camera = SUITES[suite][2]
+    camera = suite_camera(suite, build)
     per_frame, summaries = [], {}
     for case, result in cases.items():
         frames = result["frames"]
@@ -137,10 +178,11 @@ def merge_rendered(suite, cases):
             "overall": _summary(per_frame, camera.focal), "cases": summaries}, per_frame
 
 
-def evaluate_rendered(suite="small", seed=0):
-    """Render the suite's encounters, run the golden system, score every frame (here, serially)."""
+def evaluate_rendered(suite="small", seed=0, build=DEFAULT_BUILD):
+    """Render the suite's encounters, run the golden system of ``build``, score every frame
+    (here, serially)."""
     return merge_rendered(suite, {case: render_case(**kwargs)
-                                  for case, kwargs in rendered_units(suite, seed)})
+                                  for case, kwargs in rendered_units(suite, seed, build)}, build)
 
 
 def _score_threat(estimate, truth):
@@ -233,24 +275,29 @@ def _score_rendered(record, truth, encounter, clouds):
     return frame
 
 
-def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPLANE_*.mp4"):
+def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPLANE_*.mp4",
+                   build=DEFAULT_BUILD):
     """The clips of a Halmstad folder (a path or fsspec URL) as independent units: (clip name,
     keyword arguments of :func:`halmstad_clip`)."""
     return [(clip.name, {"video": clip.video, "labels": clip.labels,
-                         "frames_per_clip": frames_per_clip})
+                         "frames_per_clip": frames_per_clip, "build": build_values(build)})
             for clip in halmstad_clips(clips_dir, pattern)[:limit]]
 
 
-def halmstad_clip(video, labels, frames_per_clip=None):
-    """One clip through the golden system, each frame scored against its labelled boxes:
-    ``{"fps", "frames"}``; :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
+def halmstad_clip(video, labels, frames_per_clip=None, build=None):
+    """One clip through the golden system of ``build`` (:func:`build_values`), each frame scored
+    against its labelled boxes: ``{"fps", "frames"}``;
+    :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
     boxes = read_labels(labels)
     name = video.rstrip("/").rsplit("/", 1)[-1].rsplit(".", 1)[0]
-    system, frames = System(), []
+    (system, build), frames = _system(build), []
     with open_clip(video) as (fps, images):
         fps = fps or 30.0           # Halmstad's rate, for a video that does not say
         for n, image in enumerate(itertools.islice(images, frames_per_clip)):
-            record = system.step(image).as_json()
+            scale = image.shape[1] / (shrunk := _fit(image, build)).shape[1]
+            record = system.step(shrunk).as_json()
+            if record["detected"]:
+                record["x"], record["y"] = record["x"] * scale, record["y"] * scale
             inside = record["detected"] and any(
                 x - 1 <= record["x"] <= x + w + 1 and y - 1 <= record["y"] <= y + h + 1
                 for x, y, w, h in boxes.get(n, []))
@@ -271,33 +318,36 @@ def merge_clips(clips, what="clips"):
     return {what: len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None):
-    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes (here,
-    serially)."""
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, build=DEFAULT_BUILD):
+    """Run the AIRPLANE clips of a Halmstad folder through the golden system of ``build``; score
+    against the labelled boxes (here, serially)."""
     return merge_clips({name: halmstad_clip(**kwargs) for name, kwargs in
-                        halmstad_units(clips_dir, limit, frames_per_clip)})
+                        halmstad_units(clips_dir, limit, frames_per_clip, build=build)})
 
 
-def aot_units(root, downscale=1):
+def aot_units(root, downscale=1, build=DEFAULT_BUILD):
     """The flights of an AOT root (a path or fsspec URL) as independent units: (flight, keyword
     arguments of :func:`aot_flight`)."""
     return [(flight, {"root": str(root), "flight": flight, "fps": data["fps"],
-                      "frames": data["frames"], "downscale": downscale})
+                      "frames": data["frames"], "downscale": downscale,
+                      "build": build_values(build)})
             for flight, data in aot_flights(root).items()]
 
 
-def aot_flight(root, flight, fps, frames, downscale=1):
-    """One AOT flight's frames, in frame order, through the golden system; each detection matched
+def aot_flight(root, flight, fps, frames, downscale=1, build=None):
+    """One AOT flight's frames, in frame order, through the golden system of ``build``
+    (:func:`build_values`; frames still larger than it are shrunk to fit); each detection matched
     to the frame's boxes under AOT's rule (:func:`~lanner.host.metrics.aot_match`):
     ``{"fps", "frames"}``. A frame is labelled when it holds an object, a hit when one matches."""
     check_aot_frames(root, flight, frames)
-    system, scored = System(), []
+    (system, build), scored = _system(build), []
     for number, image, targets in frames:
         gray = read_aot_frame(root, image)
         height, width = gray.shape
         if downscale > 1:
             gray = cv2.resize(gray, (max(1, width // downscale), max(1, height // downscale)),
                               interpolation=cv2.INTER_AREA)
+        gray = _fit(gray, build)
         sx, sy = gray.shape[1] / width, gray.shape[0] / height
         record = system.step(gray).as_json()
         hits, false_alarm = aot_match(detection_box(record), [
@@ -317,8 +367,9 @@ def _clip_summary(frames):
             "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / max(len(frames), 1)}
 
 
-def evaluate_aot(aot_dir, downscale=6):
-    """False alarms on the AOT frames, downscaled (each frame as a sequence of one)."""
+def evaluate_aot(aot_dir, downscale=6, build=None):
+    """False alarms on the AOT frames, downscaled, through the golden system of ``build``
+    (:func:`build_values`; each frame as a sequence of two)."""
     aot_dir = Path(aot_dir)
     approx = json.loads((aot_dir / "approx_locations_NOT_GROUND_TRUTH.json").read_text())
     results = []
@@ -328,14 +379,16 @@ def evaluate_aot(aot_dir, downscale=6):
             continue
         small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
                            interpolation=cv2.INTER_AREA)
-        system = System()
+        system, fitted = _system(build)
+        small = _fit(small, fitted)
         # Two frames: acquisition places the ROI from the first, the second is segmented.
         system.step(small)
         record = system.step(small).as_json()
         box = entry.get("approx_box")
         inside = False
         if record["detected"] and box:
-            x, y, w, h = (v / downscale for v in box)
+            scale = image.shape[1] / small.shape[1]
+            x, y, w, h = (v / scale for v in box)
             inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
         results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
     return {"frames": len(results), "downscale": downscale,
