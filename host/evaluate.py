@@ -17,8 +17,15 @@ Each data set's work comes as independent units, one per frame sequence (``*_uni
 (``merge_*``), so that :mod:`lanner.host.engine` can run them anywhere; ``evaluate_*`` run them
 here, one after another.
 
-The rendered suites (:func:`cases`) are groups of sequences (each one unit), each measuring some of the goals
-(:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from their start
+Every unit runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner eval
+--board``): its default configuration and ROI, on frames it takes. A suite rendered larger than
+the build is rendered at the build's frame size instead, same field of view (:func:`suite_camera`);
+real frames larger than the build are shrunk by the least integer factor that fits (area
+average, as ``lanner run --downscale``). Units carry the build as plain values
+(:func:`build_values`), so that their fingerprints and workers see it.
+
+The rendered suites (:func:`cases`) are groups of sequences (each one unit), each measuring
+some of the goals (:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from their start
 to about 300 m), *far* (head-on from 4 km at 10 frames/s: first detection range and time to
 closest approach), *steady* (a target of constant size per wingspan bin, in clear sky, behind
 block compression, in low clouds, beside and in front of medium and high-contrast clouds) and
@@ -36,6 +43,7 @@ import cv2
 import numpy as np
 from scipy.stats import chi2
 
+from ..golden.build import DEFAULT_BUILD, Build, config_from_values, config_values
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
@@ -45,7 +53,8 @@ from .estimate import ThreatEstimator, ownship_of
 from .metrics import aot_match, detection_box
 from .scene import CLOUDS, ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
 
-__all__ = ["WING_BINS", "Case", "cases", "sweep", "case_unit", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
+__all__ = ["WING_BINS", "Case", "cases", "sweep", "case_unit", "suite_camera", "build_values",
+           "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
            "targets", "write_report", "rendered_units", "render_case", "merge_rendered",
            "halmstad_units", "halmstad_clip", "merge_clips", "aot_units", "aot_flight"]
 
@@ -118,13 +127,14 @@ def sweep(encounter, clouds, frames):
                 frames / 27.0)
 
 
-def cases(suite, seed=0):
-    """The rendered sequences of ``suite`` (``small`` or ``full``) and its camera."""
+def cases(suite, seed=0, build=DEFAULT_BUILD):
+    """The rendered sequences of ``suite`` (``small`` or ``full``) and its camera
+    (:func:`suite_camera`)."""
     if suite not in SUITE_CAMERAS:
         raise ValueError(f"suite must be one of {', '.join(SUITE_CAMERAS)}, not {suite!r}")
     rng = np.random.default_rng(seed)
     small = suite == "small"
-    camera = SUITE_CAMERAS[suite]
+    camera = suite_camera(suite, build)
     encounters = ["head-on", "crossing"] if small else sorted(ENCOUNTERS)
     levels = ["clear", "medium"] if small else ["clear", "low", "medium", "high"]
     count = 24 if small else 90
@@ -143,6 +153,40 @@ def cases(suite, seed=0):
     result += [Case("empty", f"empty/{level}/{n}", EMPTY, level, frames, 10.0)
                for level, sequences, frames in empty for n in range(sequences)]
     return result, camera
+
+
+def suite_camera(suite, build=DEFAULT_BUILD):
+    """The suite's camera, or one of the same field of view and aspect shrunk to the build's
+    largest frame (even sizes)."""
+    camera = SUITE_CAMERAS[suite]
+    scale = min(1.0, build.max_width / camera.width, build.max_height / camera.height)
+    if scale == 1.0:
+        return camera
+    return Camera(int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2,
+                  camera.hfov, camera.mount)
+
+
+def build_values(build=DEFAULT_BUILD):
+    """``build`` as a unit's keyword argument: its sizes and its flat default configuration."""
+    return {"sizes": build.sizes(), "config": config_values(build.config)}
+
+
+def _system(values, detector=None):
+    """The golden system of a build given by :func:`build_values` (None: the default build), and
+    the build. ``detector``: a class whose instances have the system's ``step`` (and records'
+    ``as_json``), run instead (the tests' deliberately bad detectors)."""
+    build = DEFAULT_BUILD if values is None else Build(
+        **values["sizes"], config=config_from_values(values["config"]))
+    return (detector() if detector else System(build.config, build.max_roi)), build
+
+
+def _fit(image, build):
+    """``image`` shrunk by the least integer factor that fits ``build`` (area average)."""
+    height, width = image.shape[:2]
+    factor = max(-(-width // build.max_width), -(-height // build.max_height))
+    if factor == 1:
+        return image
+    return cv2.resize(image, (width // factor, height // factor), interpolation=cv2.INTER_AREA)
 
 
 def _bin_name(low, high):
@@ -191,16 +235,17 @@ def case_seed(case, seed):
     return (seed << 32) + zlib.crc32(case.name.encode())
 
 
-def rendered_units(suite="small", seed=0):
-    """The suite's independent units, one per :class:`Case`: (case name, keyword arguments of
-    :func:`render_case`, JSON-ready)."""
-    suite_cases, camera = cases(suite, seed)
-    return [(case.name, case_unit(case, camera, seed)) for case in suite_cases]
+def rendered_units(suite="small", seed=0, build=DEFAULT_BUILD):
+    """The suite's independent units, one per :class:`Case`, as ``build`` runs them: (case
+    name, keyword arguments of :func:`render_case`, JSON-ready)."""
+    suite_cases, camera = cases(suite, seed, build)
+    return [(case.name, case_unit(case, camera, seed, build)) for case in suite_cases]
 
 
-def case_unit(case, camera, seed):
+def case_unit(case, camera, seed, build=DEFAULT_BUILD):
     """The keyword arguments of :func:`render_case` for ``case``, JSON-ready."""
-    return {"case": asdict(case), "camera": asdict(camera), "seed": seed}
+    return {"case": asdict(case), "camera": asdict(camera), "seed": seed,
+            "build": build_values(build)}
 
 
 def _case(spec):
@@ -210,13 +255,14 @@ def _case(spec):
     return Case(**spec | {"encounter": Encounter(**encounter)})
 
 
-def render_case(case, camera, seed, crops=32, detector=System):
+def render_case(case, camera, seed, build=None, crops=32, detector=None):
     """One case (``asdict`` of a :class:`Case`) rendered with the ``camera`` (``asdict`` of a
-    :class:`~lanner.host.scene.Camera`), run through the detector (a fresh ``detector()``: the
-    golden system by default) and scored frame by frame: ``{"fps", "frames"}``. Only the first
-    ``crops`` hits and misses keep a crop (the report's montages show no more)."""
+    :class:`~lanner.host.scene.Camera`), run through the golden system of ``build``
+    (:func:`build_values`) or ``detector`` (:func:`_system`) and scored frame by frame:
+    ``{"fps", "frames"}``. Only the first ``crops`` hits and misses keep a crop (the report's
+    montages show no more)."""
     case, camera = _case(case), Camera(**camera)
-    system = detector()
+    system, _ = _system(build, detector)
     threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), case.fps)
     sweep = case.group in ("encounter", "far")
     frames, kept, settle_from = [], {True: 0, False: 0}, None
@@ -241,10 +287,10 @@ def render_case(case, camera, seed, crops=32, detector=System):
     return {"fps": case.fps, "frames": frames}
 
 
-def merge_rendered(suite, results):
+def merge_rendered(suite, results, build=DEFAULT_BUILD):
     """The suite's report and frames from its cases' :func:`render_case` results
     ({case name: result}, in the order of :func:`rendered_units`)."""
-    camera = SUITE_CAMERAS[suite]
+    camera = suite_camera(suite, build)
     per_frame, summaries = [], {}
     for name, result in results.items():
         frames = result["frames"]
@@ -263,11 +309,11 @@ def merge_rendered(suite, results):
             "cases": summaries}, per_frame
 
 
-def evaluate_rendered(suite="small", seed=0, detector=System):
-    """Render the suite's cases, run the detector (a fresh ``detector()`` per case), score every
-    frame (here, serially)."""
+def evaluate_rendered(suite="small", seed=0, build=DEFAULT_BUILD, detector=None):
+    """Render the suite's cases, run the golden system of ``build`` (or ``detector``) on each,
+    score every frame (here, serially)."""
     return merge_rendered(suite, {name: render_case(**kwargs, detector=detector)
-                                  for name, kwargs in rendered_units(suite, seed)})
+                                  for name, kwargs in rendered_units(suite, seed, build)}, build)
 
 
 def _score_threat(estimate, truth):
@@ -360,25 +406,29 @@ def _score_rendered(record, truth, encounter, clouds):
     return frame
 
 
-def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPLANE_*.mp4"):
+def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPLANE_*.mp4",
+                   build=DEFAULT_BUILD):
     """The clips of a Halmstad folder (a path or fsspec URL) as independent units: (clip name,
     keyword arguments of :func:`halmstad_clip`)."""
     return [(clip.name, {"video": clip.video, "labels": clip.labels,
-                         "frames_per_clip": frames_per_clip})
+                         "frames_per_clip": frames_per_clip, "build": build_values(build)})
             for clip in halmstad_clips(clips_dir, pattern)[:limit]]
 
 
-def halmstad_clip(video, labels, frames_per_clip=None, detector=System):
-    """One clip through the detector (the golden system by default), each frame scored
-    against its labelled boxes:
-    ``{"fps", "frames"}``; :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
+def halmstad_clip(video, labels, frames_per_clip=None, build=None, detector=None):
+    """One clip through the golden system of ``build`` (:func:`build_values`) or ``detector``
+    (:func:`_system`), each frame scored against its labelled boxes: ``{"fps", "frames"}``;
+    :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
     boxes = read_labels(labels)
     name = video.rstrip("/").rsplit("/", 1)[-1].rsplit(".", 1)[0]
-    system, frames = detector(), []
+    (system, build), frames = _system(build, detector), []
     with open_clip(video) as (fps, images):
         fps = fps or 30.0           # Halmstad's rate, for a video that does not say
         for n, image in enumerate(itertools.islice(images, frames_per_clip)):
-            record = system.step(image).as_json()
+            scale = image.shape[1] / (shrunk := _fit(image, build)).shape[1]
+            record = system.step(shrunk).as_json()
+            if record["detected"]:
+                record["x"], record["y"] = record["x"] * scale, record["y"] * scale
             inside = record["detected"] and any(
                 x - 1 <= record["x"] <= x + w + 1 and y - 1 <= record["y"] <= y + h + 1
                 for x, y, w, h in boxes.get(n, []))
@@ -399,33 +449,37 @@ def merge_clips(clips, what="clips"):
     return {what: len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, detector=System):
-    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes (here,
-    serially)."""
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, build=DEFAULT_BUILD,
+                      detector=None):
+    """Run the AIRPLANE clips of a Halmstad folder through the golden system of ``build`` (or
+    ``detector``); score against the labelled boxes (here, serially)."""
     return merge_clips({name: halmstad_clip(**kwargs, detector=detector) for name, kwargs in
-                        halmstad_units(clips_dir, limit, frames_per_clip)})
+                        halmstad_units(clips_dir, limit, frames_per_clip, build=build)})
 
 
-def aot_units(root, downscale=1):
+def aot_units(root, downscale=1, build=DEFAULT_BUILD):
     """The flights of an AOT root (a path or fsspec URL) as independent units: (flight, keyword
     arguments of :func:`aot_flight`)."""
     return [(flight, {"root": str(root), "flight": flight, "fps": data["fps"],
-                      "frames": data["frames"], "downscale": downscale})
+                      "frames": data["frames"], "downscale": downscale,
+                      "build": build_values(build)})
             for flight, data in aot_flights(root).items()]
 
 
-def aot_flight(root, flight, fps, frames, downscale=1):
-    """One AOT flight's frames, in frame order, through the golden system; each detection matched
+def aot_flight(root, flight, fps, frames, downscale=1, build=None):
+    """One AOT flight's frames, in frame order, through the golden system of ``build``
+    (:func:`build_values`; frames still larger than it are shrunk to fit); each detection matched
     to the frame's boxes under AOT's rule (:func:`~lanner.host.metrics.aot_match`):
     ``{"fps", "frames"}``. A frame is labelled when it holds an object, a hit when one matches."""
     check_aot_frames(root, flight, frames)
-    system, scored = System(), []
+    (system, build), scored = _system(build), []
     for number, image, targets in frames:
         gray = read_aot_frame(root, image)
         height, width = gray.shape
         if downscale > 1:
             gray = cv2.resize(gray, (max(1, width // downscale), max(1, height // downscale)),
                               interpolation=cv2.INTER_AREA)
+        gray = _fit(gray, build)
         sx, sy = gray.shape[1] / width, gray.shape[0] / height
         record = system.step(gray).as_json()
         hits, false_alarm = aot_match(detection_box(record), [
@@ -450,8 +504,10 @@ def _clip_summary(frames):
 STILL_FRAMES = 10
 
 
-def evaluate_aot(aot_dir, downscale=6, detector=System):
-    """False alarms on the AOT frames, downscaled, each held as a still for ``STILL_FRAMES``.
+def evaluate_aot(aot_dir, downscale=6, build=None, detector=None):
+    """False alarms on the AOT frames, downscaled, through the golden system of ``build``
+    (:func:`build_values`) or ``detector`` (:func:`_system`), each held as a still for
+    ``STILL_FRAMES``.
 
     Every detection outside the approximate box is a false alarm; ``false_alarms_per_frame``
     counts them over all the frames shown (stills × ``STILL_FRAMES``).
@@ -465,7 +521,9 @@ def evaluate_aot(aot_dir, downscale=6, detector=System):
             continue
         small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
                            interpolation=cv2.INTER_AREA)
-        system = detector()
+        system, fitted = _system(build, detector)
+        small = _fit(small, fitted)
+        scale = image.shape[1] / small.shape[1]
         box = entry.get("approx_box")
         false_alarms = in_box = 0
         for _ in range(STILL_FRAMES):
@@ -474,7 +532,7 @@ def evaluate_aot(aot_dir, downscale=6, detector=System):
                 continue
             inside = False
             if box:
-                x, y, w, h = (v / downscale for v in box)
+                x, y, w, h = (v / scale for v in box)
                 inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
             in_box += inside
             false_alarms += not inside

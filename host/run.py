@@ -34,9 +34,10 @@ from ..golden.sarse import CameraModel
 from ..golden.system import Config
 from . import stop
 from .annotate import VideoAnnotator
+from .config import apply_overrides, board_build, read_overrides
 from .estimate import LEVEL, ThreatEstimator, find_scenario
 from .frames import InputError, open_frames
-from .session import ProtocolError, Session
+from .session import ConfigError, ProtocolError, Session, VersionError
 from .transport import TransportError, open_transport
 
 __all__ = ["run", "RunError", "OutputError", "RecordFile", "VideoFile", "Summary"]
@@ -294,30 +295,43 @@ def _refuse_overwrite(outputs, source, scenario):
         raise RunError(f"--out and --video are the same file, {named[0][1]}")
 
 
-def _shrink(image, downscale):
+def _shrink(image, downscale, window):
     height, width = image.shape[:2]
     size = (width // downscale, height // downscale)
-    window = Config().k_g
     if min(size) < window:
         raise RunError(f"--downscale {downscale} would shrink the {width}x{height} frames to "
                        f"{size[0]}x{size[1]} px, smaller than the detector's {window}-px window")
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
-def _build_limit(transport):
-    """'(at most WxH)' when the transport knows its device's largest frame."""
-    if transport.largest_frame is None:
-        return ""
-    return " (at most {}x{})".format(*transport.largest_frame)
+def _device_config(board, build, overrides):
+    """The configuration for a device's own build (from its INFO): ``ConfigError`` when it is
+    not the ``board`` named or cannot run the overrides."""
+    if board is not None and build.sizes() != board_build(board).sizes():
+        raise ConfigError(f"the device's build ({build}) is not {board}'s ({board_build(board)})")
+    try:
+        return apply_overrides(build, overrides)
+    except ValueError as error:
+        raise ConfigError(f"the configuration does not fit the device's build: {error}") \
+            from None
 
 
-def run(spec, out, *, backend="golden", hfov=None, fps=None, kind="ukf", video=None,
-        pixels="bgr", downscale=1, stall_s=5.0, log=_log):
+def run(spec, out, *, backend="golden", board=None, config_file=None, settings=(), hfov=None,
+        fps=None, kind="ukf", video=None, pixels="bgr", downscale=1, stall_s=5.0, log=_log):
     """Run ``lanner run``; log its lines and return its exit code.
 
     Parameters are those of the command line (``lanner run --help``); ``spec`` is the input as
-    given, ``out`` a path or ``-``.
+    given, ``out`` a path or ``-``, ``config_file`` and ``settings`` those of ``--config`` and
+    ``--set``.
     """
+    try:
+        build = board_build(board)
+        overrides = read_overrides(config_file, settings)
+        # Checked before minutes of Verilator build for sim; for usb against the device's build.
+        config = apply_overrides(build, overrides) if backend != "usb" else None
+    except ValueError as error:
+        log(f"lanner run: error: {error}")
+        return 2
     try:
         source, scenario = _open_input(spec, fps, stall_s)
     except InputError as error:
@@ -331,9 +345,9 @@ def run(spec, out, *, backend="golden", hfov=None, fps=None, kind="ukf", video=N
                 prepare_cache()
             except ModelError as error:
                 raise TransportError(str(error)) from None
-            if not is_built():
+            if not is_built(build):
                 log("lanner run: building the gateware top with Verilator (once; a few minutes)")
-        transport = open_transport(backend)
+        transport = open_transport(backend, build)
     except (RunError, TransportError) as error:
         source.close()
         log(f"lanner run: error: {error}")
@@ -353,13 +367,14 @@ def run(spec, out, *, backend="golden", hfov=None, fps=None, kind="ukf", video=N
         log(f"lanner run: error: {error}")
         return 1
     hfov = hfov if hfov is not None else (scenario.camera.hfov if scenario else None)
-    summary, ending = Summary(), None
+    summary, ending = Summary(config or build.config), None
     try:
         _loop(source, scenario, transport, records, video_file, summary, hfov, kind, pixels,
-              downscale)
+              downscale, board, config, overrides)
     except stop.Interrupted as signal:
         ending = signal
-    except (InputError, ProtocolError, TransportError, RunError, OutputError) as error:
+    except (InputError, ProtocolError, TransportError, RunError, OutputError,
+            ConfigError) as error:
         ending = error
     finally:
         _progress_end(summary.frames)
@@ -381,18 +396,19 @@ def run(spec, out, *, backend="golden", hfov=None, fps=None, kind="ukf", video=N
     log(_last_line(ending, source, summary, records, video_file, kept, hfov))
     if isinstance(ending, stop.Interrupted):
         return ending.exit_code
-    return 2 if isinstance(ending, RunError) else 1 if ending else 0
+    # A configuration the device's build cannot run, a device of another version: usage errors.
+    return 2 if isinstance(ending, (RunError, ConfigError, VersionError)) else 1 if ending else 0
 
 
 def _loop(source, scenario, transport, records, video_file, summary, hfov, kind, pixels,
-          downscale):
+          downscale, board, config, overrides):
     ownship = scenario.ownship if scenario else []
     # Frames go out through the protocol while their records come back a few frames later.
     sent = collections.deque()
 
     def frames():
         for frame in source:
-            image = _shrink(frame.image, downscale) if downscale > 1 else frame.image
+            image = _shrink(frame.image, downscale, config.k_g) if downscale > 1 else frame.image
             sent.append(frame._replace(image=image))
             # Gray here is the golden twin of the device's conversion: the same records.
             yield golden_gray(image) if pixels == "gray" and image.ndim == 3 else image
@@ -401,7 +417,9 @@ def _loop(source, scenario, transport, records, video_file, summary, hfov, kind,
         (None if own["horizon"] is None else own["horizon"] // downscale for own in ownship),
         itertools.repeat(None))
     session, threat, previous = Session(transport), None, None
-    session.configure()
+    if config is None:          # usb: the device's own build, read from its INFO
+        config = summary.config = _device_config(board, session.info(), overrides)
+    session.configure(config)
     try:
         for n, result in enumerate(session.run(frames(), horizons)):
             frame = sent.popleft()
@@ -429,8 +447,9 @@ def _loop(source, scenario, transport, records, video_file, summary, hfov, kind,
             _progress(summary.frames, source.count)
     except ProtocolError as error:
         if getattr(error, "rejected", None) is Error.OVERSIZE:
-            raise ProtocolError(f"{error}{_build_limit(transport)}; --downscale shrinks frames "
-                                f"to fit", error.rejected) from None
+            build = session.build
+            raise ProtocolError(f"{error} (at most {build.max_width}x{build.max_height}); "
+                                f"--downscale shrinks frames to fit", error.rejected) from None
         raise
 
 

@@ -1,5 +1,5 @@
 """The device on USB: its identity (one function builds its descriptors) and the LUNA device
-that carries the byte streams of the top (DESIGN §7).
+that carries the byte streams of the top (``docs/hardware.md``).
 
 The gateware's control endpoint serves :func:`descriptors` (LUNA's
 ``USBDevice.add_standard_control_endpoint``), and the pyusb simulation backend
@@ -40,8 +40,10 @@ PRODUCT = "lanner sense-and-avoid front end"
 # Bytes buffered between the endpoints and the core. RX covers what arrives at the full bulk
 # rate while the pipeline finishes a frame (its ROI work, its record) before it takes the next
 # one's bytes: 10.7 KB waited with frames back to back in the slow test (docs/hardware.md).
+# TX only crosses clocks: LUNA's IN endpoint buffers two packets behind it, and 16 bytes fit
+# LUT RAM where 256 took a block RAM.
 RX_DEPTH = 16384
-TX_DEPTH = 256
+TX_DEPTH = 16
 
 
 def descriptors(serial=None):

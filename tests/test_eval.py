@@ -111,7 +111,7 @@ def test_real_layouts_on_the_local_cluster_equal_the_serial_run(real_layouts, tm
     report = (tmp_path / "serial" / "report.json").read_text()
     assert (tmp_path / "engine" / "report.json").read_text() == report
     report = json.loads(report)
-    assert set(report) == {"halmstad", "aot", "field", "failed_units"}
+    assert set(report) == {"board", "build", "halmstad", "aot", "field", "failed_units"}
     assert report["halmstad"]["clips"] == 2 and report["aot"]["flights"] == 2
     assert report["halmstad"]["overall"]["detection_rate"] > 0.8
     aot = report["field"]["aot"]
@@ -391,3 +391,21 @@ def test_bad_detectors_miss_the_goals_the_golden_system_meets_better(real_layout
     assert real["real_detection_rate"]["value"] == 0 and real["real_detection_rate"]["met"] is False
     real = targets({}, [], evaluate_halmstad(clips, detector=_Stuck)[0])
     assert real["real_false_alarms_per_frame"]["value"] > 0.5      # the aircraft passes the centre
+
+
+def test_a_board_is_measured_as_it_runs_its_build(tmp_path, monkeypatch, capsys):
+    """``--board``: that board's sizes and defaults in every unit, renders shrunk to its frames."""
+    from lanner.bitstream.boards import TARGETS
+    from lanner.host import cli, evaluate
+
+    cynthion = TARGETS["cynthion"].build
+    (_, unit), *_ = evaluate.rendered_units("full", 0, cynthion)
+    camera = unit["camera"]
+    assert (camera["width"], camera["height"], camera["hfov"]) == (640, 320, 60.0)
+    system, build = evaluate._system(unit["build"])
+    assert build == cynthion and system.config == cynthion.config
+    monkeypatch.setattr(cli, "_shared_data", lambda: None)
+    assert main(["eval", "--board", "cynthion", "--workers", "0", "--out", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["board"] == "cynthion" and report["build"] == cynthion.as_dict()
+    assert capsys.readouterr().err.startswith("lanner eval: cynthion: rendered 168 frames (512x256)")

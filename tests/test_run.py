@@ -231,7 +231,7 @@ def test_a_device_lost_mid_run_keeps_the_records_before(tmp_path, monkeypatch):
                 raise TransportError("the USB device disconnected")
             super().write(data)
 
-    monkeypatch.setattr(run_module, "open_transport", lambda backend: Unplugged())
+    monkeypatch.setattr(run_module, "open_transport", lambda backend, build: Unplugged())
     write_frames(tmp_path, moving_target(frames=8)[0])
     lines = []
     assert run(str(tmp_path), tmp_path / "r.jsonl", backend="usb", log=lines.append) == 1
