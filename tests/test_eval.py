@@ -84,7 +84,8 @@ def test_small_eval_on_a_cluster_that_loses_a_worker_equals_the_serial_run(tmp_p
     field = report["field"]["rendered"]
     assert {"edr", "false_alarms_per_hour", "false_alarms_per_frame", "first_detection_range_m",
             "detection_rate_vs_range", "encounter_list"} <= set(field)
-    assert field["frames"] == 96 and field["first_detection_range_m"]["targets"] == 4
+    # Every case with a target in view is one target: 4 sweeps and 4 steady targets.
+    assert field["frames"] == 168 and field["first_detection_range_m"]["targets"] == 8
     assert sorted((serial / "units" / "rendered").rglob("*.json")) != []
 
 
