@@ -2,10 +2,11 @@
 report beside the field's metrics.
 
 Units, one per frame sequence (the golden system's state runs through a sequence): the rendered
-suite's cases (``rendered/ENCOUNTER/CLOUDS``), the Halmstad clips (``halmstad_dev/CLIP`` from the
-shared data, ``halmstad/CLIP`` from ``--halmstad``), the AOT flights (``aot/FLIGHT``), and the
-shared AOT frames' false-alarm check (``aot_false_alarms``, one unit). All of them run the
-golden system of the plan's :class:`~lanner.golden.build.Build` (``lanner eval --board``).
+suite's cases (``rendered/CASE``, e.g. ``rendered/head-on/clear``), the Halmstad clips
+(``halmstad_dev/CLIP`` from the shared data, ``halmstad/CLIP`` from ``--halmstad``), the AOT
+flights (``aot/FLIGHT``), and the shared AOT frames' false-alarm check (``aot_false_alarms``, one
+unit). All of them run the golden system of the plan's :class:`~lanner.golden.build.Build`
+(``lanner eval --board``).
 """
 
 from typing import NamedTuple

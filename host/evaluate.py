@@ -17,19 +17,19 @@ Each data set's work comes as independent units, one per frame sequence (``*_uni
 (``merge_*``), so that :mod:`lanner.host.engine` can run them anywhere; ``evaluate_*`` run them
 here, one after another.
 
-Every unit runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner eval
---board``): its default configuration and ROI, on frames it takes. A suite rendered larger than
-the build is rendered at the build's frame size instead, same field of view (:func:`suite_camera`);
-real frames larger than the build are shrunk by the least integer factor that fits (area
-average, as ``lanner run --downscale``). Units carry the build as plain values
+Every unit runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner
+eval --board``): its default configuration and ROI, on frames it takes. A suite rendered larger
+than the build is rendered at the build's frame size instead, same field of view
+(:func:`suite_camera`); real frames larger than the build are shrunk by the least integer factor
+that fits (area average, as ``lanner run --downscale``). Units carry the build as plain values
 (:func:`build_values`), so that their fingerprints and workers see it.
 
-The rendered suites (:func:`cases`) are groups of sequences (each one unit), each measuring
-some of the goals (:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from their start
-to about 300 m), *far* (head-on from 4 km at 10 frames/s: first detection range and time to
-closest approach), *steady* (a target of constant size per wingspan bin, in clear sky, behind
-block compression, in low clouds, beside and in front of medium and high-contrast clouds) and
-*empty* (cloudy skies without a target: false alarms).
+The rendered suites (:func:`cases`) are groups of sequences (each one unit), each measuring some of
+the goals (:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from
+their start to about 300 m), *far* (head-on from 4 km at 10 frames/s: first detection range and
+time to closest approach), *steady* (a target of constant size per wingspan bin, in clear sky,
+behind block compression, in low clouds, beside and in front of medium and high-contrast clouds)
+and *empty* (cloudy skies without a target: false alarms).
 """
 
 import itertools
@@ -117,7 +117,8 @@ def steady_encounter(wing_px, camera, rng):
 
 
 #: No target in view: it flies behind the own aircraft.
-EMPTY = Encounter("empty", intruder_position=(-5000.0, 0.0, -300.0), intruder_velocity=(50.0, 0.0, 0.0))
+EMPTY = Encounter("empty", intruder_position=(-5000.0, 0.0, -300.0),
+                  intruder_velocity=(50.0, 0.0, 0.0))
 
 
 def sweep(encounter, clouds, frames):
@@ -145,9 +146,9 @@ def cases(suite, seed=0, build=DEFAULT_BUILD):
                         start=-10.0) for level in levels]
     wings = (4.0, 14.0) if small else STEADY_WINGS
     skies = (("clear", "any", None), ("medium", "clear", None)) if small else STEADY_SKIES
-    result += [Case("steady", f"steady/{wing:g}px/{clouds}-{behind}" + (f"-q{quality}" if quality else ""),
-                    steady_encounter(wing, camera, rng), clouds, 12 if small else 40, 10.0,
-                    target_sky=behind, quality=quality)
+    result += [Case("steady", f"steady/{wing:g}px/{clouds}-{behind}"
+                    + (f"-q{quality}" if quality else ""), steady_encounter(wing, camera, rng),
+                    clouds, 12 if small else 40, 10.0, target_sky=behind, quality=quality)
                for wing in wings for clouds, behind, quality in skies]
     empty = [("high", 1, 24)] if small else [("high", 12, 150), ("medium", 8, 150)]
     result += [Case("empty", f"empty/{level}/{n}", EMPTY, level, frames, 10.0)
@@ -264,7 +265,8 @@ def render_case(case, camera, seed, build=None, crops=32, detector=None):
     case, camera = _case(case), Camera(**camera)
     system, _ = _system(build, detector)
     threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), case.fps)
-    sweep = case.group in ("encounter", "far")
+    # The sweeps' estimates are scored too (the steady and empty cases have no closing target).
+    estimated = case.group in ("encounter", "far")
     frames, kept, settle_from = [], {True: 0, False: 0}, None
     for image, truth in render_sequence(case.encounter, camera, case.frames, case.fps,
                                         case.clouds, case_seed(case, seed), start=case.start,
@@ -278,7 +280,7 @@ def render_case(case, camera, seed, build=None, crops=32, detector=None):
                      background=truth["background"],
                      settled=settle_from is not None and truth["visible"]
                      and truth["t"] >= settle_from + SETTLE_S)
-        if sweep:
+        if estimated:
             frame["threat"] = _score_threat(threat.step(record, ownship_of(truth)), truth)
         if truth["visible"] and kept[frame["hit"]] < crops:
             frame["crop"] = _crop(image, truth["x"], truth["y"])

@@ -57,8 +57,9 @@ def test_small_eval_on_a_cluster_that_loses_a_worker_equals_the_serial_run(tmp_p
     report = json.loads((serial / "report.json").read_text())
     assert report["failed_units"] == {}
     rendered = report["rendered"]
-    assert rendered["overall"]["frames"] == 96 + 48 + 24 and rendered["overall"]["visible_frames"] > 0
-    assert 0 <= rendered["overall"]["false_alarms_per_frame"] <= 1
+    overall = rendered["overall"]
+    assert overall["frames"] == 96 + 48 + 24 and overall["visible_frames"] > 0
+    assert 0 <= overall["false_alarms_per_frame"] <= 1
     assert set(rendered["groups"]) == {"encounter", "steady", "empty"}
     assert {"head-on/clear", "crossing/medium", "steady/4px/clear-any", "steady/14px/medium-clear",
             "empty/high/0"} <= set(rendered["cases"])
@@ -409,4 +410,5 @@ def test_a_board_is_measured_as_it_runs_its_build(tmp_path, monkeypatch, capsys)
     assert main(["eval", "--board", "cynthion", "--workers", "0", "--out", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["board"] == "cynthion" and report["build"] == cynthion.as_dict()
-    assert capsys.readouterr().err.startswith("lanner eval: cynthion: rendered 168 frames (512x256)")
+    assert capsys.readouterr().err.startswith(
+        "lanner eval: cynthion: rendered 168 frames (512x256)")
