@@ -1,6 +1,7 @@
 """The ``lanner`` command line."""
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -63,7 +64,8 @@ def _scene(args):
     try:
         camera = Camera(args.width, args.height, args.hfov, args.mount)
         out = write_scene(args.out, args.encounter, camera, args.frames, args.fps, args.clouds,
-                          args.seed)
+                          args.seed, start=args.start, target_sky=args.target_sky,
+                          quality=args.quality)
     except ValueError as error:
         print(f"lanner scene: error: {error}", file=sys.stderr)
         return 2
@@ -138,7 +140,11 @@ def _eval_summary(report):
                          f"{figure(field['false_alarms_per_hour'], '.1f')} false alarms per hour")
     if "targets" in report:
         goals = report["targets"].values()
-        parts.append(f"goals met {sum(goal['met'] for goal in goals)} of {len(goals)}")
+        measured = [goal for goal in goals if goal["measured"]]
+        parts.append(f"goals met {sum(bool(goal['met']) for goal in measured)} of "
+                     f"{len(measured)} measured"
+                     + (f" ({len(goals) - len(measured)} not measured)"
+                        if len(measured) < len(goals) else ""))
     return "; ".join(parts) or "no unit finished"
 
 
@@ -254,7 +260,7 @@ def _parser():
     from ..golden.build import DEFAULT_BUILD
     from .config import fields_help
     from .estimate import FIELD_OF_VIEW, FRAME_RATE
-    from .scene import CLOUDS, ENCOUNTERS
+    from .scene import CLOUDS, ENCOUNTERS, TARGET_SKIES
 
     field_of_view, frame_rate = _between(FIELD_OF_VIEW, "degrees"), _between(FRAME_RATE, "frames/s")
     parser = _Parser(
@@ -323,6 +329,17 @@ def _parser():
                        help="geometry of own aircraft and intruder (default: %(default)s)")
     scene.add_argument("--clouds", choices=CLOUDS, default="clear",
                        help="cloud contrast (default: %(default)s)")
+    scene.add_argument("--target-sky", choices=TARGET_SKIES, default="any",
+                       help="behind the intruder: clouds where they fall, clear sky (cloud edges "
+                            "elsewhere) or a cloud (default: %(default)s)")
+    scene.add_argument("--quality", type=_number(int, lambda value: 1 <= value <= 100,
+                                                 "an integer from 1 to 100"),
+                       help="compress each frame as a JPEG of this quality, like a video codec "
+                            "(60 looks like the Halmstad clips); default: no compression")
+    scene.add_argument("--start", type=_number(float, math.isfinite, "a finite number"),
+                       default=0.0, metavar="S",
+                       help="time of the first frame in the encounter, s; negative starts before "
+                            "the encounter's initial positions (default: %(default)s)")
     scene.add_argument("--frames", type=_positive_int, default=60,
                        help="number of frames (default: %(default)s)")
     scene.add_argument("--fps", type=frame_rate, default=10.0,
@@ -345,8 +362,11 @@ def _parser():
     scene.set_defaults(handler=_scene)
     evaluate = commands.add_parser("eval", help="measure the detector on renders and real clips")
     evaluate.add_argument("--suite", choices=["small", "full"], default="small",
-                          help="small (2 encounters x 2 cloud levels, 512x256) or full (4 x 4, "
-                               "1024x512, every real clip) (default: %(default)s)")
+                          help="small (512x256: 2 encounters x 2 cloud levels, 2 steady targets "
+                               "x 2 skies, one empty sky; 2 real clips) or full (1024x512: 4 x 4 "
+                               "encounters, head-on from 4 km, 5 steady target sizes x 7 skies, "
+                               "20 empty skies; every real clip); docs/eval.md (default: "
+                               "%(default)s)")
     evaluate.add_argument("--real", type=Path,
                           help="real data folder with halmstad/ and aot/ (default: ../shared beside "
                                "the checkout, when present and neither --halmstad nor --aot is "

@@ -3,7 +3,9 @@
 Scoring rules (``docs/eval.md``):
 
 * Rendered frames: a detection is a *hit* when its centroid lies within ``max(1.5, wing/2 + 1)``
-  px of the rendered target's centroid; any other detection is a *false alarm*.
+  px of the rendered target's centroid; any other detection is a *false alarm*. A target counts
+  towards the detection goals once it has been in view (at 2 px or more) for ``SETTLE_S``: a new
+  target may take that long to confirm.
 * Halmstad clips: a hit when the centroid lies inside a labelled box of that frame (the boxes are
   loose, never IoU); any other detection is a false alarm.
 * AOT frames (downscaled): every detection outside the approximate boxes is a false alarm; the
@@ -15,21 +17,31 @@ Each data set's work comes as independent units, one per frame sequence (``*_uni
 (``merge_*``), so that :mod:`lanner.host.engine` can run them anywhere; ``evaluate_*`` run them
 here, one after another.
 
-Each runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner eval
---board``): its default configuration and ROI, on frames it takes. A suite rendered larger than
-the build is rendered at the build's frame size instead, same field of view (:func:`suite_camera`);
-real frames larger than the build are shrunk by the least integer factor that fits (area
-average, as ``lanner run --downscale``). Units carry the build as plain values
+Every unit runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner
+eval --board``): its default configuration and ROI, on frames it takes. A suite rendered larger
+than the build is rendered at the build's frame size instead, same field of view
+(:func:`suite_camera`); real frames larger than the build are shrunk by the least integer factor
+that fits (area average, as ``lanner run --downscale``). Units carry the build as plain values
 (:func:`build_values`), so that their fingerprints and workers see it.
+
+The rendered suites (:func:`cases`) are groups of sequences (each one unit), each measuring some of
+the goals (:func:`targets`): *encounter* (the four encounters in four cloud levels, a sweep from
+their start to about 300 m), *far* (head-on from 4 km at 10 frames/s: first detection range and
+time to closest approach), *steady* (a target of constant size per wingspan bin, in clear sky,
+behind block compression, in low clouds, beside and in front of medium and high-contrast clouds)
+and *empty* (cloudy skies without a target: false alarms).
 """
 
 import itertools
 import json
 import math
+import zlib
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.stats import chi2
 
 from ..golden.build import DEFAULT_BUILD, Build, config_from_values, config_values
 from ..golden.risk import AlertRule, closest_approach
@@ -39,24 +51,115 @@ from .datasets import (aot_flights, check_aot_frames, halmstad_clips, open_clip,
                        read_labels)
 from .estimate import ThreatEstimator, ownship_of
 from .metrics import aot_match, detection_box
-from .scene import CLOUDS, ENCOUNTERS, WINGSPAN, Camera, render_sequence
+from .scene import CLOUDS, ENCOUNTERS, WINGSPAN, Camera, Encounter, render_sequence
 
-__all__ = ["SUITES", "WING_BINS", "suite_camera", "build_values", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
+__all__ = ["WING_BINS", "Case", "cases", "sweep", "case_unit", "suite_camera", "build_values",
+           "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
            "targets", "write_report", "rendered_units", "render_case", "merge_rendered",
            "halmstad_units", "halmstad_clip", "merge_clips", "aot_units", "aot_flight"]
 
 WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
-SUITES = {
-    # encounters × cloud levels, camera, frames per encounter
-    "small": (["head-on", "crossing"], ["clear", "medium"], Camera(512, 256, 60.0), 24),
-    "full": (sorted(ENCOUNTERS), ["clear", "low", "medium", "high"], Camera(1024, 512, 60.0), 90),
-}
+#: Each suite's camera.
+SUITE_CAMERAS = {"small": Camera(512, 256, 60.0), "full": Camera(1024, 512, 60.0)}
+#: A new target is given this long (s) to be confirmed before its frames count (issue #18).
+SETTLE_S = 0.5
+#: The steady targets' wingspans, px: one in each bin from 2 px up.
+STEADY_WINGS = (2.5, 4.0, 7.0, 14.0, 28.0)
+#: Their skies: (clouds, what is behind the target, JPEG quality).
+STEADY_SKIES = (("clear", "any", None), ("clear", "any", 60), ("low", "any", None),
+                ("medium", "clear", None), ("medium", "cloud", None),
+                ("high", "clear", None), ("high", "cloud", None))
+
+
+@dataclass(frozen=True)
+class Case:
+    """One rendered sequence of a suite.
+
+    Members
+    -------
+    group : str
+        encounter, far, steady or empty.
+    name : str
+        Unique within the suite, e.g. ``steady/4px/medium-clear``.
+    encounter : Encounter
+    clouds, target_sky : str
+    frames : int
+    fps, start : float
+        Frame rate, and the time of the first frame in the encounter (s).
+    quality : int or None
+        JPEG quality of the block compression, None for none.
+    """
+    group: str
+    name: str
+    encounter: Encounter
+    clouds: str
+    frames: int
+    fps: float
+    start: float = 0.0
+    target_sky: str = "any"
+    quality: int = None
+
+
+def steady_encounter(wing_px, camera, rng):
+    """An intruder at a constant range, so of constant size (``wing_px``), flying beside the own
+    aircraft and drifting slowly (0.3°/s) across the sky, somewhere in the upper view."""
+    distance = camera.focal * WINGSPAN / wing_px
+    half_view = math.degrees(math.atan(camera.width / 2 / camera.focal))
+    azimuth = math.radians(rng.uniform(-0.6, 0.6) * half_view)
+    elevation = math.radians(rng.uniform(1.5, 0.7 * math.degrees(math.atan(
+        camera.height / 2 / camera.focal))))
+    drift = math.radians(0.3) * distance * rng.choice([-1.0, 1.0])
+    return Encounter(f"steady-{wing_px:g}px", own_velocity=(50.0, 0.0, 0.0),
+                     intruder_position=(distance * math.cos(elevation) * math.cos(azimuth),
+                                        distance * math.cos(elevation) * math.sin(azimuth),
+                                        -300.0 - distance * math.sin(elevation)),
+                     intruder_velocity=(50.0, drift * math.cos(azimuth), 0.0))
+
+
+#: No target in view: it flies behind the own aircraft.
+EMPTY = Encounter("empty", intruder_position=(-5000.0, 0.0, -300.0),
+                  intruder_velocity=(50.0, 0.0, 0.0))
+
+
+def sweep(encounter, clouds, frames):
+    """The *encounter* case of a named encounter: ``frames`` from its start to about 300 m,
+    whatever the closing speed."""
+    return Case("encounter", f"{encounter}/{clouds}", ENCOUNTERS[encounter], clouds, frames,
+                frames / 27.0)
+
+
+def cases(suite, seed=0, build=DEFAULT_BUILD):
+    """The rendered sequences of ``suite`` (``small`` or ``full``) and its camera
+    (:func:`suite_camera`)."""
+    if suite not in SUITE_CAMERAS:
+        raise ValueError(f"suite must be one of {', '.join(SUITE_CAMERAS)}, not {suite!r}")
+    rng = np.random.default_rng(seed)
+    small = suite == "small"
+    camera = suite_camera(suite, build)
+    encounters = ["head-on", "crossing"] if small else sorted(ENCOUNTERS)
+    levels = ["clear", "medium"] if small else ["clear", "low", "medium", "high"]
+    count = 24 if small else 90
+    result = [sweep(name, level, count) for name in encounters for level in levels]
+    if not small:
+        # Head-on from 4 km to 300 m at 10 frames/s.
+        result += [Case("far", f"head-on-4km/{level}", ENCOUNTERS["head-on"], level, 370, 10.0,
+                        start=-10.0) for level in levels]
+    wings = (4.0, 14.0) if small else STEADY_WINGS
+    skies = (("clear", "any", None), ("medium", "clear", None)) if small else STEADY_SKIES
+    result += [Case("steady", f"steady/{wing:g}px/{clouds}-{behind}"
+                    + (f"-q{quality}" if quality else ""), steady_encounter(wing, camera, rng),
+                    clouds, 12 if small else 40, 10.0, target_sky=behind, quality=quality)
+               for wing in wings for clouds, behind, quality in skies]
+    empty = [("high", 1, 24)] if small else [("high", 12, 150), ("medium", 8, 150)]
+    result += [Case("empty", f"empty/{level}/{n}", EMPTY, level, frames, 10.0)
+               for level, sequences, frames in empty for n in range(sequences)]
+    return result, camera
 
 
 def suite_camera(suite, build=DEFAULT_BUILD):
     """The suite's camera, or one of the same field of view and aspect shrunk to the build's
     largest frame (even sizes)."""
-    camera = SUITES[suite][2]
+    camera = SUITE_CAMERAS[suite]
     scale = min(1.0, build.max_width / camera.width, build.max_height / camera.height)
     if scale == 1.0:
         return camera
@@ -69,11 +172,13 @@ def build_values(build=DEFAULT_BUILD):
     return {"sizes": build.sizes(), "config": config_values(build.config)}
 
 
-def _system(values):
-    """The golden system of a build given by :func:`build_values` (None: the default build)."""
+def _system(values, detector=None):
+    """The golden system of a build given by :func:`build_values` (None: the default build), and
+    the build. ``detector``: a class whose instances have the system's ``step`` (and records'
+    ``as_json``), run instead (the tests' deliberately bad detectors)."""
     build = DEFAULT_BUILD if values is None else Build(
         **values["sizes"], config=config_from_values(values["config"]))
-    return System(build.config, build.max_roi), build
+    return (detector() if detector else System(build.config, build.max_roi)), build
 
 
 def _fit(image, build):
@@ -126,63 +231,91 @@ def _detection_range(frames, bin_m=250.0):
     return farthest
 
 
+def case_seed(case, seed):
+    """The render seed of ``case`` in a suite of ``seed``: the same frames in any list of cases."""
+    return (seed << 32) + zlib.crc32(case.name.encode())
+
+
 def rendered_units(suite="small", seed=0, build=DEFAULT_BUILD):
-    """The suite's independent units, one per encounter and cloud level, as ``build`` runs
-    them: (case name, keyword arguments of :func:`render_case`)."""
-    encounters, clouds, _, count = SUITES[suite]
-    camera = suite_camera(suite, build)
-    return [(f"{name}/{level}", {"encounter": name, "clouds": level, "width": camera.width,
-                                 "height": camera.height, "hfov": camera.hfov, "count": count,
-                                 "seed": seed, "build": build_values(build)})
-            for name in encounters for level in clouds]
+    """The suite's independent units, one per :class:`Case`, as ``build`` runs them: (case
+    name, keyword arguments of :func:`render_case`, JSON-ready)."""
+    suite_cases, camera = cases(suite, seed, build)
+    return [(case.name, case_unit(case, camera, seed, build)) for case in suite_cases]
 
 
-def render_case(encounter, clouds, width, height, hfov, count, seed, build=None, crops=32):
-    """One encounter in one cloud level, rendered, run through the golden system of ``build``
-    (:func:`build_values`) and scored frame by frame: ``{"fps", "frames"}``. Only the first
-    ``crops`` hits and misses keep a crop (the report's montages show no more)."""
-    name, level, camera = encounter, clouds, Camera(width, height, hfov)
-    system, _ = _system(build)
-    fps = count / 27.0
-    threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
-    frames, kept = [], {True: 0, False: 0}
-    # A sweep from the encounter's start to about 300 m, whatever the closing speed.
-    for n, (image, truth) in enumerate(render_sequence(
-            ENCOUNTERS[name], camera, frames=count, fps=fps, clouds=level, seed=seed)):
+def case_unit(case, camera, seed, build=DEFAULT_BUILD):
+    """The keyword arguments of :func:`render_case` for ``case``, JSON-ready."""
+    return {"case": asdict(case), "camera": asdict(camera), "seed": seed,
+            "build": build_values(build)}
+
+
+def _case(spec):
+    """A :class:`Case` from its ``asdict`` (tuples may have come back from JSON as lists)."""
+    encounter = {key: tuple(value) if isinstance(value, list) else value
+                 for key, value in spec["encounter"].items()}
+    return Case(**spec | {"encounter": Encounter(**encounter)})
+
+
+def render_case(case, camera, seed, build=None, crops=32, detector=None):
+    """One case (``asdict`` of a :class:`Case`) rendered with the ``camera`` (``asdict`` of a
+    :class:`~lanner.host.scene.Camera`), run through the golden system of ``build``
+    (:func:`build_values`) or ``detector`` (:func:`_system`) and scored frame by frame:
+    ``{"fps", "frames"}``. Only the first ``crops`` hits and misses keep a crop (the report's
+    montages show no more)."""
+    case, camera = _case(case), Camera(**camera)
+    system, _ = _system(build, detector)
+    threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), case.fps)
+    # The sweeps' estimates are scored too (the steady and empty cases have no closing target).
+    estimated = case.group in ("encounter", "far")
+    frames, kept, settle_from = [], {True: 0, False: 0}, None
+    for image, truth in render_sequence(case.encounter, camera, case.frames, case.fps,
+                                        case.clouds, case_seed(case, seed), start=case.start,
+                                        target_sky=case.target_sky, quality=case.quality):
         # The horizon row and the own ship's motion stand for what the INS reports.
         record = system.step(image, truth["horizon_row"]).as_json()
-        estimate = threat.step(record, ownship_of(truth))
-        frame = _score_rendered(record, truth, name, level)
-        frame["threat"] = _score_threat(estimate, truth)
+        frame = _score_rendered(record, truth, case.name.rsplit("/", 1)[0], case.clouds)
+        if truth["visible"] and truth["wing_px"] >= 2 and settle_from is None:
+            settle_from = truth["t"]
+        frame.update(group=case.group, case=case.name, target_sky=case.target_sky, t=truth["t"],
+                     background=truth["background"],
+                     settled=settle_from is not None and truth["visible"]
+                     and truth["t"] >= settle_from + SETTLE_S)
+        if estimated:
+            frame["threat"] = _score_threat(threat.step(record, ownship_of(truth)), truth)
         if truth["visible"] and kept[frame["hit"]] < crops:
             frame["crop"] = _crop(image, truth["x"], truth["y"])
             kept[frame["hit"]] += 1
         frames.append(frame)
-    return {"fps": fps, "frames": frames}
+    return {"fps": case.fps, "frames": frames}
 
 
-def merge_rendered(suite, cases, build=DEFAULT_BUILD):
+def merge_rendered(suite, results, build=DEFAULT_BUILD):
     """The suite's report and frames from its cases' :func:`render_case` results
     ({case name: result}, in the order of :func:`rendered_units`)."""
     camera = suite_camera(suite, build)
     per_frame, summaries = [], {}
-    for case, result in cases.items():
+    for name, result in results.items():
         frames = result["frames"]
         for frame in frames:
             if "crop" in frame:
                 frame["crop"] = np.asarray(frame["crop"], np.uint8)
-        summaries[case] = _summary(frames, camera.focal) | {"threat": _threat_summary(frames)}
+        summaries[name] = _summary(frames, camera.focal)
+        if frames and "threat" in frames[0]:
+            summaries[name]["threat"] = _threat_summary(frames)
         per_frame += frames
-    return {"suite": suite, "camera": {"width": camera.width, "height": camera.height,
-                                       "hfov": camera.hfov},
-            "overall": _summary(per_frame, camera.focal), "cases": summaries}, per_frame
+    groups = {group: _summary([f for f in per_frame if f["group"] == group], camera.focal)
+              for group in dict.fromkeys(f["group"] for f in per_frame)}
+    return {"suite": suite,
+            "camera": {"width": camera.width, "height": camera.height, "hfov": camera.hfov},
+            "overall": _summary(per_frame, camera.focal), "groups": groups,
+            "cases": summaries}, per_frame
 
 
-def evaluate_rendered(suite="small", seed=0, build=DEFAULT_BUILD):
-    """Render the suite's encounters, run the golden system of ``build``, score every frame
-    (here, serially)."""
-    return merge_rendered(suite, {case: render_case(**kwargs)
-                                  for case, kwargs in rendered_units(suite, seed, build)}, build)
+def evaluate_rendered(suite="small", seed=0, build=DEFAULT_BUILD, detector=None):
+    """Render the suite's cases, run the golden system of ``build`` (or ``detector``) on each,
+    score every frame (here, serially)."""
+    return merge_rendered(suite, {name: render_case(**kwargs, detector=detector)
+                                  for name, kwargs in rendered_units(suite, seed, build)}, build)
 
 
 def _score_threat(estimate, truth):
@@ -284,13 +417,13 @@ def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPL
             for clip in halmstad_clips(clips_dir, pattern)[:limit]]
 
 
-def halmstad_clip(video, labels, frames_per_clip=None, build=None):
-    """One clip through the golden system of ``build`` (:func:`build_values`), each frame scored
-    against its labelled boxes: ``{"fps", "frames"}``;
+def halmstad_clip(video, labels, frames_per_clip=None, build=None, detector=None):
+    """One clip through the golden system of ``build`` (:func:`build_values`) or ``detector``
+    (:func:`_system`), each frame scored against its labelled boxes: ``{"fps", "frames"}``;
     :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
     boxes = read_labels(labels)
     name = video.rstrip("/").rsplit("/", 1)[-1].rsplit(".", 1)[0]
-    (system, build), frames = _system(build), []
+    (system, build), frames = _system(build, detector), []
     with open_clip(video) as (fps, images):
         fps = fps or 30.0           # Halmstad's rate, for a video that does not say
         for n, image in enumerate(itertools.islice(images, frames_per_clip)):
@@ -318,10 +451,11 @@ def merge_clips(clips, what="clips"):
     return {what: len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, build=DEFAULT_BUILD):
-    """Run the AIRPLANE clips of a Halmstad folder through the golden system of ``build``; score
-    against the labelled boxes (here, serially)."""
-    return merge_clips({name: halmstad_clip(**kwargs) for name, kwargs in
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, build=DEFAULT_BUILD,
+                      detector=None):
+    """Run the AIRPLANE clips of a Halmstad folder through the golden system of ``build`` (or
+    ``detector``); score against the labelled boxes (here, serially)."""
+    return merge_clips({name: halmstad_clip(**kwargs, detector=detector) for name, kwargs in
                         halmstad_units(clips_dir, limit, frames_per_clip, build=build)})
 
 
@@ -367,9 +501,19 @@ def _clip_summary(frames):
             "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / max(len(frames), 1)}
 
 
-def evaluate_aot(aot_dir, downscale=6, build=None):
+#: Frames each AOT still is held for: one second at 10 frames/s, so that acquisition, the ROI
+#: and the N-of-M confirmation all get their frames (two frames could never confirm 3 of 4).
+STILL_FRAMES = 10
+
+
+def evaluate_aot(aot_dir, downscale=6, build=None, detector=None):
     """False alarms on the AOT frames, downscaled, through the golden system of ``build``
-    (:func:`build_values`; each frame as a sequence of two)."""
+    (:func:`build_values`) or ``detector`` (:func:`_system`), each held as a still for
+    ``STILL_FRAMES``.
+
+    Every detection outside the approximate box is a false alarm; ``false_alarms_per_frame``
+    counts them over all the frames shown (stills × ``STILL_FRAMES``).
+    """
     aot_dir = Path(aot_dir)
     approx = json.loads((aot_dir / "approx_locations_NOT_GROUND_TRUTH.json").read_text())
     results = []
@@ -379,63 +523,103 @@ def evaluate_aot(aot_dir, downscale=6, build=None):
             continue
         small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
                            interpolation=cv2.INTER_AREA)
-        system, fitted = _system(build)
+        system, fitted = _system(build, detector)
         small = _fit(small, fitted)
-        # Two frames: acquisition places the ROI from the first, the second is segmented.
-        system.step(small)
-        record = system.step(small).as_json()
+        scale = image.shape[1] / small.shape[1]
         box = entry.get("approx_box")
-        inside = False
-        if record["detected"] and box:
-            scale = image.shape[1] / small.shape[1]
-            x, y, w, h = (v / scale for v in box)
-            inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
-        results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
-    return {"frames": len(results), "downscale": downscale,
-            "false_alarms_per_frame": sum(r["false_alarm"] for r in results) / max(len(results), 1)}
+        false_alarms = in_box = 0
+        for _ in range(STILL_FRAMES):
+            record = system.step(small).as_json()
+            if not record["detected"]:
+                continue
+            inside = False
+            if box:
+                x, y, w, h = (v / scale for v in box)
+                inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
+            in_box += inside
+            false_alarms += not inside
+        results.append({"file": entry["file"], "false_alarms": false_alarms,
+                        "detections_in_box": in_box})
+    shown = len(results) * STILL_FRAMES
+    return {"stills": len(results), "frames": shown, "frames_per_still": STILL_FRAMES,
+            "downscale": downscale,
+            "false_alarms_per_frame": sum(r["false_alarms"] for r in results) / max(shown, 1),
+            "stills_with_false_alarms": sum(r["false_alarms"] > 0 for r in results),
+            "detections_in_box": sum(r["detections_in_box"] for r in results),
+            "per_still": results}
+
+
+def _poisson_upper(count, frames, confidence=0.95):
+    """One-sided upper confidence bound of a rate per frame from ``count`` events in ``frames``."""
+    return float(chi2.ppf(confidence, 2 * count + 2) / 2 / frames)
 
 
 def targets(rendered, rendered_frames, halmstad=None):
-    """The evaluation issue's goals beside what was reached, each with ``met``.
+    """The goals of issue #18 beside what was reached, each with ``met``.
 
-    Goals: >= 95 % of frames detected for wingspans >= 2 px in clear, low and medium clouds at
-    <= 1 false alarm per 1000 frames; centroid RMS <= 0.15 px at 1 km (hits at 750-1250 m);
-    >= 90 % of labelled real frames at <= 0.01 false alarms per frame; tracking in high clouds;
-    and from the estimation issue, time to closest approach within 10 % 5 s after track start.
+    A goal whose frames the suite does not hold is ``measured: false`` and ``met: null``. The
+    false-alarm goal is ``met`` only when the 95 % upper bound of the rate is within it (enough
+    frames to show it), missed when the rate itself is above it, and ``null`` (not shown) between.
     """
-    def goal(value, limit, at_most):
-        met = value is not None and (value <= limit if at_most else value >= limit)
-        return {"value": value, "goal": limit, "at_most": at_most, "met": bool(met)}
+    def goal(value, limit, at_most, **details):
+        # Unmeasured (the suite has no such frames) is neither met nor missed.
+        met = None if value is None else bool(value <= limit if at_most else value >= limit)
+        return {"value": value, "goal": limit, "at_most": at_most, "met": met,
+                "measured": value is not None} | details
 
-    calm = [f for f in rendered_frames if f["clouds"] != "high"]
-    visible = [f for f in calm if f["wing_px"] is not None and f["wing_px"] >= 2]
-    near_1km = [f["error_px"] for f in calm if f["hit"] and 750 <= f["range_m"] < 1250]
-    high = [f for f in rendered_frames if f["clouds"] == "high" and f["wing_px"] is not None]
+    def rate(frames):
+        return sum(f["hit"] for f in frames) / len(frames) if frames else None
+
+    settled = [f for f in rendered_frames if f["settled"] and f["wing_px"] >= 2]
+    calm = [f for f in settled if f["clouds"] != "high"]
+    per_bin = {_bin_name(low, high): rate([f for f in calm if low <= f["wing_px"] < high])
+               for low, high in WING_BINS[1:]}
+    measured_bins = [value for value in per_bin.values() if value is not None]
+    high = [f for f in settled if f["clouds"] == "high"]
     result = {
-        "rendered_detection_rate_wing_2px": goal(
-            sum(f["hit"] for f in visible) / len(visible) if visible else None, 0.95, False),
-        "rendered_false_alarms_per_1000_frames": goal(
-            1000 * sum(f["false_alarm"] for f in calm) / len(calm) if calm else None, 1.0, True),
-        "centroid_rms_px_at_1km": goal(
-            float(np.sqrt(np.mean(np.square(near_1km)))) if near_1km else None, 0.15, True),
-        # Every high-cloud render starts in the clouds: this is acquisition there, not only
-        # tracking through them once acquired.
-        "rendered_high_clouds_detection_rate": goal(
-            sum(f["hit"] for f in high) / len(high) if high else None, 0.95, False),
+        "detection_rate_worst_wing_bin_clear_low_medium": goal(
+            min(measured_bins) if measured_bins else None, 0.95, False, per_bin=per_bin),
+        "detection_rate_high_clouds": goal(rate(high), 0.80, False, frames=len(high)),
     }
-    summaries = [case["threat"] for case in rendered["cases"].values()
-                 if case["threat"]["tracked_frames"]]
-    if summaries:
-        errors = [abs(s["tcpa_error_rel_5s_after_start"]) for s in summaries
-                  if s["tcpa_error_rel_5s_after_start"] is not None]
-        # The estimation issue: t_cpa within 10 % within 5 s of track start, on every case.
-        result["tcpa_error_rel_5s_after_track_start_worst"] = goal(
-            max(errors) if errors else None, 0.10, True)
-    if halmstad is not None:
-        result["real_detection_rate"] = goal(halmstad["overall"]["detection_rate"], 0.9, False)
-        result["real_false_alarms_per_frame"] = goal(
-            halmstad["overall"]["false_alarms_per_frame"], 0.01, True)
+    far = [f for f in rendered_frames if f["group"] == "far" and f["clouds"] == "clear"]
+    hits = [f for f in far if f["hit"]]
+    result["head_on_first_detection_range_m"] = goal(
+        (hits[0]["range_m"] if hits else 0.0) if far else None, 3000.0, False)
+    alarms = sum(f["false_alarm"] for f in rendered_frames)
+    frames = len(rendered_frames)
+    alarm_goal = goal(alarms / frames if frames else None, 1e-4, True, frames=frames,
+                      false_alarms=alarms,
+                      upper_95=_poisson_upper(alarms, frames) if frames else None)
+    if alarm_goal["met"]:
+        # A rate of 0 in too few frames shows nothing: the bound must be within the goal.
+        alarm_goal["met"] = alarm_goal["upper_95"] <= 1e-4 or None
+    result["false_alarms_per_rendered_frame"] = alarm_goal
+    # The Halmstad dev clips (``halmstad``: their report, None when they were not run).
+    real = halmstad["overall"] if halmstad is not None else {}
+    result["real_detection_rate"] = goal(real.get("detection_rate"), 0.9, False)
+    result["real_false_alarms_per_frame"] = goal(real.get("false_alarms_per_frame"), 0.01, True)
+    centred = [f["error_px"] for f in rendered_frames
+               if f["hit"] and f["clouds"] != "high" and 8 <= f["wing_px"] < 15]
+    result["centroid_rms_px_wing_8_15px"] = goal(
+        float(np.sqrt(np.mean(np.square(centred)))) if centred else None, 0.15, True,
+        hits=len(centred))
+    result["tcpa_within_10pct_from_5s_after_first_detection"] = goal(
+        _tcpa_share(far, within=0.10, after_s=5.0) if far else None, 0.90, False)
     return result
+
+
+def _tcpa_share(frames, within, after_s):
+    """The share of frames from ``after_s`` after the first detection on whose time to closest
+    approach is estimated within ``within`` (relative); frames without an estimate miss. 0 when
+    nothing is detected."""
+    detected = [f for f in frames if f["hit"]]
+    if not detected:
+        return 0.0
+    later = [f["threat"] for f in frames
+             if f["t"] >= detected[0]["t"] + after_s and f["threat"]["tcpa_s"] > 1]
+    good = [f for f in later if f["estimate"]["tcpa_s"] is not None
+            and abs(f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1) <= within]
+    return len(good) / len(later) if later else None
 
 
 def write_report(out_dir, report, rendered_frames):
@@ -454,6 +638,8 @@ def write_report(out_dir, report, rendered_frames):
     # Crops around the rendered target: hits, and visible targets that were missed.
     _montage([f for f in visible if f["hit"]][:32], out_dir / "hits.png")
     _montage([f for f in visible if not f["hit"]][:32], out_dir / "misses.png")
+    # Against range: the sweeps (the steady and empty cases hold one range or none).
+    rendered_frames = [f for f in rendered_frames if f["group"] in ("encounter", "far")]
     for figure, name in ((detection_figure(plt, rendered_frames), "detection_vs_range.png"),
                          (threat_figure(plt, rendered_frames), "threat_vs_time.png")):
         figure.savefig(out_dir / name, dpi=100)
