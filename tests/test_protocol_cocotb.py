@@ -57,7 +57,7 @@ def test_decoder_cocotb_wrong_expectation_fails(decoder_build, build_root, wrong
 
 
 def test_encoder_cocotb(build_root):
-    build = runner.build(RecordEncoder(decoder_build(MAX_SIDE)), "encoder",
+    build = runner.build(RecordEncoder(testbench.decoder_build(MAX_SIDE)), "encoder",
                          build_root / "encoder")
     rng = np.random.default_rng(3)
     requests = []
