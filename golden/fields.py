@@ -153,11 +153,15 @@ def struct_format(fields):
     return "<" + "".join(field.code for field in fields)
 
 
+def _bounds(field):
+    """(low, high) of ``field``, the wire type's where it gives none, names left as they are."""
+    _, low, high = WIRE[field.wire]
+    return (low if field.low is None else field.low, high if field.high is None else field.high)
+
+
 def limits(field, values):
     """(low, high) of ``field``, its named bounds looked up in ``values``."""
-    _, low, high = WIRE[field.wire]
-    bound = [low if field.low is None else field.low, high if field.high is None else field.high]
-    return tuple(values[b] if isinstance(b, str) else b for b in bound)
+    return tuple(values[b] if isinstance(b, str) else b for b in _bounds(field))
 
 
 def check(fields, values, limit_values=None):
@@ -175,9 +179,10 @@ def check(fields, values, limit_values=None):
     unknown = sorted(set(values) - set(names))
     if unknown:
         raise ValueError(f"no field {unknown[0]!r}; the fields are {', '.join(names)}")
+    values = {field.name: _check.integer(values[field.name], field.name) for field in fields}
     bounds = {**(limit_values or {}), **values}
     for field in fields:
-        value = _check.integer(values[field.name], field.name)
+        value = values[field.name]
         low, high = limits(field, bounds)
         if field.odd and value % 2 == 0 or not low <= value <= high:
             named = next((b for b in (field.high, field.low) if isinstance(b, str)), None)
@@ -192,11 +197,8 @@ def markdown(fields):
     for field in fields:
         valid = ""
         if field.low is not None or field.high is not None:
-            _, low, high = WIRE[field.wire]
-            bound = [low if field.low is None else field.low,
-                     high if field.high is None else field.high]
             valid = ("odd " if field.odd else "") + " … ".join(
-                f"`{b}`" if isinstance(b, str) else str(b) for b in bound)
+                f"`{b}`" if isinstance(b, str) else str(b) for b in _bounds(field))
         rows.append(f"| {offset} | `{field.name}` | {field.wire} | {valid} | {field.meaning} |")
         offset += field.bits // 8
     return "\n".join(rows)

@@ -8,7 +8,7 @@ import pytest
 
 from lanner.bitstream.boards import TARGETS
 from lanner.golden.build import DEFAULT_BUILD, config_values
-from lanner.golden.fields import CONFIG_FIELDS
+from lanner.golden.fields import CONFIG_FIELDS, check
 from lanner.golden.protocol import MAGIC_PREFIX
 from lanner.golden.system import Config, run
 from lanner.golden.top import Device
@@ -108,6 +108,13 @@ def test_a_bad_configuration_is_one_line_naming_the_field(frames, tmp_path, caps
     assert len(err) == 1 and err[0].startswith("lanner run: error: "), err
     assert message.format(file=file, missing=missing) in err[0]
     assert not (tmp_path / "r.jsonl").exists()
+
+
+def test_a_field_that_bounds_another_is_an_integer_before_it_bounds():
+    """``confirm_m`` bounds ``confirm_n``: a string there is named, not compared."""
+    values = {**config_values(DEFAULT_BUILD.config), "confirm_m": "4"}
+    with pytest.raises(ValueError, match="confirm_m must be an integer, not '4'"):
+        check(CONFIG_FIELDS, values, {"max_window": DEFAULT_BUILD.max_window})
 
 
 def test_usb_takes_the_build_from_the_device(frames, tmp_path, monkeypatch, capsys):
