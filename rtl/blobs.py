@@ -88,6 +88,9 @@ class Blobs(wiring.Component):
         Largest frame accepted.
     queue : int
         Runs the detector may queue ahead of the labeller.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -107,7 +110,8 @@ class Blobs(wiring.Component):
         Pulse: one cycle for each malformed frame.
     """
 
-    def __init__(self, *, max_width=4096, max_height=4096, queue=16):
+    def __init__(self, *, max_width=4096, max_height=4096, queue=16, well_formed=False):
+        self._well_formed = well_formed
         self._max_width = check_max_width(max_width, 1)
         self._max_height = check_positive(max_height, "Maximum height")
         self._queue = check_positive(queue, "Queue depth")
@@ -140,7 +144,8 @@ class Blobs(wiring.Component):
 
         # --- Run detector: one pixel per clock into the event queue -----------------------------
         i = self.i
-        m.submodules.position = position = FramePosition(max_beats=width, max_lines=height)
+        m.submodules.position = position = FramePosition(max_beats=width, max_lines=height,
+                                                         well_formed=self._well_formed)
         m.submodules.events = events = fifo.SyncFIFOBuffered(width=event_layout.size,
                                                              depth=self._queue)
         m.d.comb += i.ready.eq(events.w_rdy)
@@ -414,6 +419,9 @@ class SkyLimit(wiring.Component):
     ----------
     max_width, max_height : int
         Largest frame accepted.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -427,7 +435,8 @@ class SkyLimit(wiring.Component):
         Pulse: one cycle for each malformed frame.
     """
 
-    def __init__(self, *, max_width=4096, max_height=4096):
+    def __init__(self, *, max_width=4096, max_height=4096, well_formed=False):
+        self._well_formed = well_formed
         self._max_width = check_max_width(max_width, 1)
         self._max_height = check_positive(max_height, "Maximum height")
         super().__init__({
@@ -441,7 +450,8 @@ class SkyLimit(wiring.Component):
         m = Module()
         i, o = self.i, self.o
         m.submodules.position = position = FramePosition(max_beats=self._max_width,
-                                                         max_lines=self._max_height)
+                                                         max_lines=self._max_height,
+                                                         well_formed=self._well_formed)
         m.d.comb += i.ready.eq(~(o.valid & ~o.ready & i.p.eof))
         follow(m, position, i)
         m.d.comb += self.error.eq(position.error)

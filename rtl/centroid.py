@@ -48,6 +48,9 @@ class Centroid(wiring.Component):
         Largest frame accepted, in pixels (default 4096 × 4096).
     lanes : int
         Pixels per beat: 1, 2 or 4.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -65,7 +68,8 @@ class Centroid(wiring.Component):
         Pulse: one cycle for each malformed frame.
     """
 
-    def __init__(self, *, max_width=4096, max_height=4096, lanes=1):
+    def __init__(self, *, max_width=4096, max_height=4096, lanes=1, well_formed=False):
+        self._well_formed = well_formed
         self._lanes = check_lanes(lanes)
         self._max_width = check_max_width(max_width, lanes)
         self._max_height = check_positive(max_height, "Maximum height")
@@ -82,7 +86,8 @@ class Centroid(wiring.Component):
         n = self._lanes
         i, o = self.i, self.o
         m.submodules.position = position = FramePosition(max_beats=self._max_width // n,
-                                                         max_lines=self._max_height)
+                                                         max_lines=self._max_height,
+                                                         well_formed=self._well_formed)
         layout = moments_layout(self._max_width, self._max_height)
         acc = Signal(layout)
         gate = Signal.like(self.gate)

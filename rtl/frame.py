@@ -2,6 +2,11 @@
 
 Every kernel that consumes a frame stream tracks the position of its beats and checks the frame
 geometry with one :class:`FramePosition`, so that all of them treat malformed input the same way.
+
+Inside the gateware top every stream is well-formed by construction (the packet decoder makes
+the markers of each frame from its checked header, every later stage makes its own from those):
+there the kernels are built ``well_formed=True`` and their positions leave the checks out
+(``docs/malformed.md``).
 """
 
 from amaranth.hdl import *
@@ -30,6 +35,9 @@ class FramePosition(wiring.Component):
         Longest line accepted, in beats.
     max_lines : int or None
         Most lines accepted per frame, or None for no limit.
+    well_formed : bool
+        The stream is well-formed by construction: no checks, every beat is ``ok``, ``error``
+        never pulses.
 
     Members
     -------
@@ -53,9 +61,10 @@ class FramePosition(wiring.Component):
         Registered pulse, one cycle per malformed event.
     """
 
-    def __init__(self, *, max_beats, max_lines=None):
+    def __init__(self, *, max_beats, max_lines=None, well_formed=False):
         self._max_beats = max_beats
         self._max_lines = max_lines
+        self._well_formed = bool(well_formed)
         members = {
             "beat": In(1), "sof": In(1), "eol": In(1), "eof": In(1),
             "x": Out(range(max_beats)),
@@ -69,38 +78,24 @@ class FramePosition(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        phase = Signal(_Phase)
         x = Signal.like(self.x)
         first_line = Signal()
         restart = self.beat & self.sof
-        real = restart | (self.beat & (phase == _Phase.RUN))
-        stray = self.beat & ~self.sof & (phase == _Phase.IDLE)
-
         cur_first = restart | first_line
         m.d.comb += [
             self.x.eq(Mux(restart, 0, x)),
             self.first_line.eq(cur_first),
         ]
-        bad = Mux(cur_first,
-                  (self.x == self._max_beats - 1) & ~self.eol,      # first line too long
-                  self.eol != (self.x == self.last_x))              # early or late `eol`
-        bad |= self.eof & ~self.eol
         if self._max_lines is not None:
             y = Signal.like(self.y)
             m.d.comb += self.y.eq(Mux(restart, 0, y))
-            bad |= self.eol & ~self.eof & (self.y == self._max_lines - 1)   # frame too tall
-        m.d.comb += [
-            self.ok.eq(real & ~bad),
-            self.done.eq(real & ~bad & self.eof),
-        ]
-        m.d.sync += self.error.eq((real & bad) | (restart & (phase == _Phase.RUN)) | stray)
+        if self._well_formed:
+            m.d.comb += self.ok.eq(self.beat)
+        else:
+            self._check(m, restart, cur_first)
+        m.d.comb += self.done.eq(self.ok & self.eof)
 
-        with m.If(real & bad):
-            m.d.sync += phase.eq(_Phase.DISCARD)
-        with m.Elif(stray):
-            m.d.sync += phase.eq(_Phase.DISCARD)
-        with m.Elif(self.ok):
-            m.d.sync += phase.eq(Mux(self.eof, _Phase.IDLE, _Phase.RUN))
+        with m.If(self.ok):
             with m.If(self.eol):
                 m.d.sync += [x.eq(0), first_line.eq(0)]
                 with m.If(cur_first):
@@ -112,6 +107,26 @@ class FramePosition(wiring.Component):
                 if self._max_lines is not None:
                     m.d.sync += y.eq(self.y)
         return m
+
+    def _check(self, m, restart, cur_first):
+        """Drive ``ok`` and ``error`` by the rules of ``docs/malformed.md``."""
+        phase = Signal(_Phase)
+        real = restart | (self.beat & (phase == _Phase.RUN))
+        stray = self.beat & ~self.sof & (phase == _Phase.IDLE)
+        bad = Mux(cur_first,
+                  (self.x == self._max_beats - 1) & ~self.eol,      # first line too long
+                  self.eol != (self.x == self.last_x))              # early or late `eol`
+        bad |= self.eof & ~self.eol
+        if self._max_lines is not None:
+            bad |= self.eol & ~self.eof & (self.y == self._max_lines - 1)   # frame too tall
+        m.d.comb += self.ok.eq(real & ~bad)
+        m.d.sync += self.error.eq((real & bad) | (restart & (phase == _Phase.RUN)) | stray)
+        with m.If(real & bad):
+            m.d.sync += phase.eq(_Phase.DISCARD)
+        with m.Elif(stray):
+            m.d.sync += phase.eq(_Phase.DISCARD)
+        with m.Elif(self.ok):
+            m.d.sync += phase.eq(Mux(self.eof, _Phase.IDLE, _Phase.RUN))
 
 
 def follow(m, position, port):

@@ -15,7 +15,8 @@ OPERATIONS = ("dilate", "erode", "close")
 class _Window3(wiring.Component):
     """One 3×3 dilation or erosion stage on a binary stream."""
 
-    def __init__(self, *, operation, max_width, lanes):
+    def __init__(self, *, operation, max_width, lanes, well_formed):
+        self._well_formed = well_formed
         self._operation = operation
         self._max_width = max_width
         self._lanes = lanes
@@ -28,7 +29,8 @@ class _Window3(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         m.submodules.window = window = WindowGenerator(unsigned(1), k=3, max_width=self._max_width,
-                                                       lanes=self._lanes)
+                                                       lanes=self._lanes,
+                                                       well_formed=self._well_formed)
         wiring.connect(m, wiring.flipped(self.i), window.i)
         map_beats(m, window.o, wiring.flipped(self.o))
         m.d.comb += self.error.eq(window.error)
@@ -54,6 +56,9 @@ class Morph(wiring.Component):
         Widest frame accepted, in pixels (a multiple of ``lanes``).
     lanes : int
         Pixels per beat: 1, 2 or 4.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -65,7 +70,8 @@ class Morph(wiring.Component):
         Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
     """
 
-    def __init__(self, *, operation, max_width, lanes=1):
+    def __init__(self, *, operation, max_width, lanes=1, well_formed=False):
+        self._well_formed = well_formed
         if operation not in OPERATIONS:
             raise ValueError(f"Operation must be one of {', '.join(OPERATIONS)}, not {operation!r}")
         self._operation = operation
@@ -83,7 +89,8 @@ class Morph(wiring.Component):
         previous = wiring.flipped(self.i)
         errors = []
         for n, operation in enumerate(stages):
-            stage = _Window3(operation=operation, max_width=self._max_width, lanes=self._lanes)
+            stage = _Window3(operation=operation, max_width=self._max_width, lanes=self._lanes,
+                             well_formed=self._well_formed)
             m.submodules[f"{operation}"] = stage
             wiring.connect(m, previous, stage.i)
             previous = stage.o

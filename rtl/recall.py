@@ -40,6 +40,9 @@ class Recall(wiring.Component):
     ----------
     max_width, max_height : int
         Largest frame (the build's maximum ROI), default 128 × 128.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -58,7 +61,8 @@ class Recall(wiring.Component):
         Pulse: a malformed mask or marker frame, or the two of different sizes (both dropped).
     """
 
-    def __init__(self, *, max_width=128, max_height=128):
+    def __init__(self, *, max_width=128, max_height=128, well_formed=False):
+        self._well_formed = well_formed
         self._max_width = check_positive(max_width, "Maximum width")
         self._max_height = check_positive(max_height, "Maximum height")
         super().__init__({
@@ -95,7 +99,8 @@ class Recall(wiring.Component):
         geometry = {}
         errors = []
         for name, port, mem_wr in (("mask", self.mask, mask_wr), ("marker", self.marker, state_wr)):
-            position = FramePosition(max_beats=self._max_width, max_lines=self._max_height)
+            position = FramePosition(max_beats=self._max_width, max_lines=self._max_height,
+                                     well_formed=self._well_formed)
             m.submodules[f"{name}_position"] = position
             done = Signal(name=f"{name}_loaded")
             count = Signal(range(size), name=f"{name}_count")

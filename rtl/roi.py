@@ -44,6 +44,9 @@ class RoiCapture(wiring.Component):
         Largest ROI side; the memory holds ``max_roi`` × ``max_roi`` pixels.
     max_width, max_height : int
         Largest frame accepted.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -59,7 +62,9 @@ class RoiCapture(wiring.Component):
         Pulse: one cycle for each malformed frame.
     """
 
-    def __init__(self, *, bits=8, max_roi=MAX_ROI, max_width=4096, max_height=4096):
+    def __init__(self, *, bits=8, max_roi=MAX_ROI, max_width=4096, max_height=4096,
+                 well_formed=False):
+        self._well_formed = well_formed
         self._bits = check_positive(bits, "Pixel width")
         self._max_roi = check_positive(max_roi, "Maximum ROI")
         self._max_width = check_positive(max_width, "Maximum width")
@@ -80,7 +85,8 @@ class RoiCapture(wiring.Component):
         m.submodules.pixels = pixels = Memory(shape=self._bits, depth=roi * roi, init=[])
         wr, rd = pixels.write_port(), pixels.read_port()
         m.submodules.position = position = FramePosition(max_beats=self._max_width,
-                                                         max_lines=self._max_height)
+                                                         max_lines=self._max_height,
+                                                         well_formed=self._well_formed)
         layout = window_layout(self._max_width, self._max_height)
         phase = Signal(_Phase)
 

@@ -38,6 +38,9 @@ class RoiSegment(wiring.Component):
         without (the top's): then it takes the thresholded ROI, both polarities with the ROI's
         window and offset, as ``mask``, and its moments are the caller's to take from
         ``silhouette``.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -63,7 +66,8 @@ class RoiSegment(wiring.Component):
         Pulse on malformed input in any stage.
     """
 
-    def __init__(self, *, k=None, max_roi=MAX_ROI, standalone=True):
+    def __init__(self, *, k=None, max_roi=MAX_ROI, standalone=True, well_formed=False):
+        self._well_formed = well_formed
         self._standalone = bool(standalone)
         if standalone:
             self._k = check_window_size(k)
@@ -91,17 +95,19 @@ class RoiSegment(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         roi = self._max_roi
-        m.submodules.close = closing = Morph(operation="close", max_width=roi)
-        m.submodules.recall = recall = Recall(max_width=roi, max_height=roi)
+        checks = dict(well_formed=self._well_formed)
+        m.submodules.close = closing = Morph(operation="close", max_width=roi, **checks)
+        m.submodules.recall = recall = Recall(max_width=roi, max_height=roi, **checks)
         wiring.connect(m, closing.o, recall.mask)
         wiring.connect(m, wiring.flipped(self.marker), recall.marker)
         wiring.connect(m, recall.status, wiring.flipped(self.status))
         m.d.comb += recall.max_passes.eq(self.max_passes)
         errors = closing.error | recall.error
         if self._standalone:
-            m.submodules.threshold = threshold = AdaptiveThreshold(max_width=roi, k=self._k)
+            m.submodules.threshold = threshold = AdaptiveThreshold(max_width=roi, k=self._k,
+                                                                   **checks)
             m.submodules.split = split = Broadcast(pixel_layout(1))
-            m.submodules.centroid = centroid = Centroid(max_width=roi, max_height=roi)
+            m.submodules.centroid = centroid = Centroid(max_width=roi, max_height=roi, **checks)
             m.d.comb += [threshold.c.eq(self.c), threshold.window.eq(self.window),
                          threshold.polarity.eq(Polarity.BOTH)]
             wiring.connect(m, wiring.flipped(self.gray), threshold.i)

@@ -37,6 +37,9 @@ class AdaptiveThreshold(wiring.Component):
     keep_pixel : bool
         Whether each output pixel also carries its gray input pixel (bits 1 to 8, the mark in
         bit 0): a consumer that needs both gets them aligned.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -56,7 +59,8 @@ class AdaptiveThreshold(wiring.Component):
         Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
     """
 
-    def __init__(self, *, max_width, k, lanes=1, keep_pixel=False):
+    def __init__(self, *, max_width, k, lanes=1, keep_pixel=False, well_formed=False):
+        self._well_formed = well_formed
         self._k = check_window_size(k)
         self._lanes = check_lanes(lanes)
         self._max_width = check_max_width(max_width, lanes)
@@ -103,7 +107,8 @@ class AdaptiveThreshold(wiring.Component):
                      k2_511.eq(511 * (2 * half + 1) * (2 * half + 1))]
         m.submodules.window = window = WindowGenerator(
             unsigned(8), k=k, max_width=self._max_width, lanes=self._lanes,
-            column=lambda pixels: self._column(pixels, half), column_shape=self._column_layout(k))
+            column=lambda pixels: self._column(pixels, half), column_shape=self._column_layout(k),
+            well_formed=self._well_formed)
         wiring.connect(m, wiring.flipped(self.i), window.i)
         # Two registers cut the long path: one behind the box sums (and everything that does not
         # need the multiplier), one behind the compares, so neither reaches into the window's or
@@ -159,6 +164,9 @@ class SharedThreshold(wiring.Component):
     ----------
     max_width, k : int
         As :class:`AdaptiveThreshold`.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -174,7 +182,8 @@ class SharedThreshold(wiring.Component):
         The kernel's malformed-frame strobe.
     """
 
-    def __init__(self, *, max_width, k):
+    def __init__(self, *, max_width, k, well_formed=False):
+        self._well_formed = well_formed
         self._max_width = check_max_width(max_width, 1)
         self._k = check_window_size(k)
         super().__init__({
@@ -190,6 +199,7 @@ class SharedThreshold(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         m.submodules.kernel = kernel = AdaptiveThreshold(max_width=self._max_width, k=self._k,
+                                                         well_formed=self._well_formed,
                                                          keep_pixel=True)
         owner = Signal()
         busy = Signal()         # the owner's frame is in the kernel, until its last output beat

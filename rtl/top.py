@@ -135,17 +135,24 @@ class Top(wiring.Component):
         # --- the per-frame pipeline --------------------------------------------------------------
         # One threshold for the frame and, once the frame is through, the gray ROI. The frame's
         # marks come out with their gray pixels, so one capture holds the ROI of both.
+        # Every stream in here is well-formed by construction: the decoder makes each frame's
+        # markers from its checked header, every stage after it its own from those. So the
+        # kernels leave out their malformed-frame checks (docs/malformed.md).
+        checks = dict(well_formed=True)
         m.submodules.threshold = threshold = SharedThreshold(max_width=width_max,
-                                                             k=build.max_window)
+                                                             k=build.max_window, **checks)
         m.submodules.binary = binary = Broadcast(pixel_layout(9), 4)
-        m.submodules.centroid = centroid = Centroid(max_width=width_max, max_height=height_max)
-        m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max)
-        m.submodules.sky = sky_limit = SkyLimit(max_width=width_max, max_height=height_max)
+        m.submodules.centroid = centroid = Centroid(max_width=width_max, max_height=height_max,
+                                                    **checks)
+        m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max, **checks)
+        m.submodules.sky = sky_limit = SkyLimit(max_width=width_max, max_height=height_max,
+                                                **checks)
         m.submodules.roi_capture = roi_capture = RoiCapture(bits=9, max_roi=roi,
                                                             max_width=width_max,
-                                                            max_height=height_max)
+                                                            max_height=height_max,
+                                                            **checks)
         m.submodules.roi_split = roi_split = Broadcast(pixel_layout(9))
-        m.submodules.segment = segment = RoiSegment(max_roi=roi, standalone=False)
+        m.submodules.segment = segment = RoiSegment(max_roi=roi, standalone=False, **checks)
         # The centroid takes the frame's marks, then the silhouette (never at once: the
         # silhouette needs the whole frame through first).
         m.submodules.centroid_in = centroid_in = FrameMerge(pixel_layout(1))

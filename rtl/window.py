@@ -64,6 +64,9 @@ class LineBuffer(wiring.Component):
         Window height, odd, at least 3.
     max_beats : int
         Longest line accepted, in beats. A longer first line is a malformed frame.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -76,7 +79,8 @@ class LineBuffer(wiring.Component):
         Strobe: one cycle for each malformed frame (see ``docs/malformed.md``).
     """
 
-    def __init__(self, beat_shape, *, k, max_beats):
+    def __init__(self, beat_shape, *, k, max_beats, well_formed=False):
+        self._well_formed = well_formed
         self._beat_shape = beat_shape
         self._k = check_window_size(k)
         self._max_beats = check_positive(max_beats, "Maximum line length")
@@ -104,7 +108,8 @@ class LineBuffer(wiring.Component):
                                             depth=self._max_beats, init=[])
         wr = lines.write_port()
         rd = lines.read_port(transparent_for=(wr,))
-        m.submodules.position = position = FramePosition(max_beats=self._max_beats)
+        m.submodules.position = position = FramePosition(max_beats=self._max_beats,
+                                                         well_formed=self._well_formed)
 
         flushing = Signal()                 # after `eof`: virtual lines for the bottom border
         virtual_col = Signal(range(self._max_beats))
@@ -280,6 +285,9 @@ class WindowGenerator(wiring.Component):
         of k values, element 0 the top). Defaults to the whole column.
     column_shape : ShapeLike
         Shape of ``column``'s value; required with ``column``.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
@@ -291,7 +299,9 @@ class WindowGenerator(wiring.Component):
         Strobe: one cycle for each malformed frame.
     """
 
-    def __init__(self, pixel_shape, *, k, max_width, lanes=1, column=None, column_shape=None):
+    def __init__(self, pixel_shape, *, k, max_width, lanes=1, column=None, column_shape=None,
+                 well_formed=False):
+        self._well_formed = well_formed
         self._k = check_window_size(k)
         self._lanes = check_lanes(lanes)
         check_max_width(max_width, lanes)
@@ -314,7 +324,7 @@ class WindowGenerator(wiring.Component):
         m = Module()
         m.submodules.line_buffer = lb = LineBuffer(
             data.ArrayLayout(self._pixel_shape, self._lanes), k=self._k,
-            max_beats=self._max_width // self._lanes)
+            max_beats=self._max_width // self._lanes, well_formed=self._well_formed)
         m.submodules.horizontal = hw = HorizontalWindow(self._column_shape, k=self._k,
                                                         lanes=self._lanes)
         wiring.connect(m, wiring.flipped(self.i), lb.i)

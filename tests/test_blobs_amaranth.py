@@ -17,6 +17,9 @@ from lanner.sim.frames import check_records, pack
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)]
 EMPTY = dict.fromkeys(golden.Moments._fields, 0)
+# The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
+# a case runs that build too, bit-exact on the same well-formed frames.
+CHECKS = [(1, False), (2, False), (3, False), (2, True)]
 
 
 def expected(frame, gate, max_side, min_count):
@@ -24,7 +27,7 @@ def expected(frame, gate, max_side, min_count):
     return best._asdict() if best else EMPTY
 
 
-def run(frames, gates, params, seed, max_width=64, max_height=64):
+def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=False):
     def setup(ctx, dut, n):
         ctx.set(dut.gate_en, gates[n] is not None)
         ctx.set(dut.gate.as_value(), pack(gate_layout(max_width, max_height),
@@ -33,7 +36,8 @@ def run(frames, gates, params, seed, max_width=64, max_height=64):
         ctx.set(dut.min_count, params[n][1])
 
     return run_record_kernel(
-        lambda: Blobs(max_width=max_width, max_height=max_height, queue=4),
+        lambda: Blobs(max_width=max_width, max_height=max_height, queue=4,
+                      well_formed=well_formed),
         [f.astype(int) for f in frames], in_layout=pixel_layout(1),
         out_layout=moments_layout(max_width, max_height), seed=seed, gaps=GAPS[seed % 4],
         setup=setup, idle_limit=20_000)
@@ -62,11 +66,12 @@ def shapes():
             np.ones((5, 7), bool), np.zeros((3, 5), bool), np.ones((1, 1), bool)]
 
 
-def test_blobs_named_shapes():
+@pytest.mark.parametrize("well_formed", [False, True])
+def test_blobs_named_shapes(well_formed):
     frames = shapes()
     gates = [None] * len(frames)
     params = [(96, 1)] * len(frames)
-    records = run(frames, gates, params, seed=1)
+    records = run(frames, gates, params, seed=1, well_formed=well_formed)
     check_records([expected(f, None, 96, 1) for f in frames], records)
 
 
@@ -82,8 +87,8 @@ def test_blobs_random(seed):
     check_records([expected(f, g, *p) for f, g, p in zip(frames, gates, params)], records)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_sky_limit(seed):
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
+def test_sky_limit(seed, well_formed):
     rng = np.random.default_rng(seed)
     sizes = [(1, 1), (7, 20), (20, 7), (13, 33), (1, 40), (30, 64)]
     frames = []
@@ -97,7 +102,8 @@ def test_sky_limit(seed):
         ctx.set(dut.density, densities[n])
 
     records = run_record_kernel(
-        lambda: SkyLimit(max_width=64, max_height=64), [f.astype(int) for f in frames],
+        lambda: SkyLimit(max_width=64, max_height=64, well_formed=well_formed),
+        [f.astype(int) for f in frames],
         in_layout=pixel_layout(1), out_layout=unsigned(7), seed=seed, gaps=GAPS[seed % 4],
         setup=setup)
     assert records == [sky_limit(f, d) if d else f.shape[0] for f, d in zip(frames, densities)]

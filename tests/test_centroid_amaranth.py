@@ -11,30 +11,34 @@ from lanner.sim.amaranth_stream import run_record_kernel
 from lanner.sim.frames import FrameMismatch, check_records, pack
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+# The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
+# each case runs that build too, bit-exact on the same well-formed frames.
+CHECKS = [(1, False), (2, False), (3, False), (1, True)]
 
 
-def run(frames, gates, *, lanes=1, seed=1, max_width=64, max_height=64):
+def run(frames, gates, *, lanes=1, seed=1, max_width=64, max_height=64, well_formed=False):
     def setup(ctx, dut, n):
         ctx.set(dut.gate_en, gates[n] is not None)
         layout = gate_layout(max_width, max_height)
         ctx.set(dut.gate.as_value(), pack(layout, dict(zip("xywh", gates[n] or (0, 0, 0, 0)))))
 
     return run_record_kernel(
-        lambda: Centroid(max_width=max_width, max_height=max_height, lanes=lanes),
+        lambda: Centroid(max_width=max_width, max_height=max_height, lanes=lanes,
+                         well_formed=well_formed),
         [f.astype(int) for f in frames], lanes=lanes, in_layout=pixel_layout(1, lanes),
         out_layout=moments_layout(max_width, max_height), seed=seed, gaps=GAPS[seed % 3],
         setup=setup, idle_limit=max(2000, 4 * max_width))
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
 @pytest.mark.parametrize("lanes", [1, 2, 4])
-def test_centroid_amaranth(lanes, seed):
+def test_centroid_amaranth(lanes, seed, well_formed):
     rng = np.random.default_rng(seed)
     shapes = [(1, 4), (7, 4), (5, 12), (13, 8), (3, 64)] if lanes > 1 else \
              [(1, 1), (7, 3), (3, 7), (1, 9), (9, 1), (13, 11)]
     frames = [rng.random(s) < rng.choice([0.0, 0.02, 0.3, 1.0]) for s in shapes]
     gates = [None, (2, 1, 3, 4), None, (-3, -2, 50, 50), (1, 0, 2, 1), (40, 40, 3, 3)][:len(frames)]
-    records = run(frames, gates, lanes=lanes, seed=seed)
+    records = run(frames, gates, lanes=lanes, seed=seed, well_formed=well_formed)
     check_records([golden.centroid(f, g)._asdict() for f, g in zip(frames, gates)], records)
 
 

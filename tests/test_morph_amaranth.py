@@ -11,26 +11,30 @@ from lanner.sim.amaranth_stream import check_stream_kernel
 from lanner.sim.frames import FrameMismatch
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+# The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
+# each case runs that build too, bit-exact on the same well-formed frames.
+CHECKS = [(1, False), (2, False), (3, False), (1, True)]
 
 
-def run(operation, frames, expected, seed, lanes, tmp_path):
+def run(operation, frames, expected, seed, lanes, tmp_path, well_formed=False):
     check_stream_kernel(
-        lambda: Morph(operation=operation, max_width=64, lanes=lanes), frames, expected,
+        lambda: Morph(operation=operation, max_width=64, lanes=lanes, well_formed=well_formed),
+        frames, expected,
         lanes=lanes, in_layout=pixel_layout(1, lanes), out_layout=pixel_layout(1, lanes),
         seed=seed, gaps=GAPS[seed % 3], vcd=tmp_path / "morph.vcd", idle_limit=2000)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
 @pytest.mark.parametrize("lanes", [1, 2, 4])
 @pytest.mark.parametrize("operation", OPERATIONS)
-def test_morph_amaranth(operation, lanes, seed, tmp_path):
+def test_morph_amaranth(operation, lanes, seed, well_formed, tmp_path):
     rng = np.random.default_rng(seed)
     shapes = [(1, 4), (7, 4), (5, 12), (13, 8)] if lanes > 1 else \
              [(1, 1), (7, 3), (3, 7), (1, 9), (9, 1), (13, 11)]
     frames = [rng.random(s) < rng.uniform(0.1, 0.9) for s in shapes]
     frames += [np.zeros(shapes[-1], bool), np.ones(shapes[-1], bool)]
     expected = [getattr(golden, operation)(f).astype(int) for f in frames]
-    run(operation, [f.astype(int) for f in frames], expected, seed, lanes, tmp_path)
+    run(operation, [f.astype(int) for f in frames], expected, seed, lanes, tmp_path, well_formed)
 
 
 def test_morph_amaranth_wrong_expectation_fails(tmp_path):

@@ -16,12 +16,16 @@ from lanner.sim.testbench.recall import random_cases
 from recall_cases import ADVERSARIAL, serpentine
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+# The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
+# each case runs that build too, bit-exact on the same well-formed frames.
+CHECKS = [(1, False), (2, False), (3, False), (1, True)]
 BIT = pixel_layout(1)
 
 
-def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(32, 32), cycles=None):
+def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(32, 32),
+             well_formed=False):
     """Run (marker, mask) pairs through the kernel; return output beats and status records."""
-    dut = Recall(max_width=size[1], max_height=size[0])
+    dut = Recall(max_width=size[1], max_height=size[0], well_formed=well_formed)
     gap_in, gap_out = GAPS[seed % 3]
     beats, statuses = [], []
     total = sum(mask.size for _, mask in cases)
@@ -52,16 +56,18 @@ def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(3
     return beats, statuses
 
 
-def check(cases, seed=1, max_passes=golden.recall.__defaults__[0], size=(32, 32)):
-    beats, statuses = simulate(cases, seed=seed, max_passes=max_passes, size=size)
+def check(cases, seed=1, max_passes=golden.recall.__defaults__[0], size=(32, 32),
+          well_formed=False):
+    beats, statuses = simulate(cases, seed=seed, max_passes=max_passes, size=size,
+                               well_formed=well_formed)
     results = [golden.recall(marker, mask, max_passes) for marker, mask in cases]
     check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results], statuses)
     check_beats([r.image.astype(int) for r in results], beats)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_recall_amaranth_random(seed):
-    check(random_cases(np.random.default_rng(seed), 6, 20), seed=seed)
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
+def test_recall_amaranth_random(seed, well_formed):
+    check(random_cases(np.random.default_rng(seed), 6, 20), seed=seed, well_formed=well_formed)
 
 
 def test_recall_amaranth_cap_and_not_converged():

@@ -14,10 +14,14 @@ from lanner.sim.amaranth_stream import receive, send
 from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats, pack
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+# The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
+# each case runs that build too, bit-exact on the same well-formed frames.
+CHECKS = [(1, False), (2, False), (3, False), (1, True)]
 
 
-def simulate(frames, windows, *, bits=8, max_roi=16, seed=1, max_size=64):
-    dut = RoiCapture(bits=bits, max_roi=max_roi, max_width=max_size, max_height=max_size)
+def simulate(frames, windows, *, bits=8, max_roi=16, seed=1, max_size=64, well_formed=False):
+    dut = RoiCapture(bits=bits, max_roi=max_roi, max_width=max_size, max_height=max_size,
+                     well_formed=well_formed)
     layout = window_layout(max_size, max_size)
     gap_in, gap_out = GAPS[seed % 3]
     expected = [capture(f, w, max_roi) for f, w in zip(frames, windows)]
@@ -57,12 +61,12 @@ WINDOWS = [(3, 2, 5, 4), (-3, -2, 6, 5), (10, 8, 30, 30), (0, 0, 40, 40), (50, 5
            (-10, 3, 5, 5), (2, 1, 1, 1), (0, 0, 0, 3)]
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_roi_amaranth_gray(seed):
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
+def test_roi_amaranth_gray(seed, well_formed):
     rng = np.random.default_rng(seed)
     frames = [rng.integers(0, 256, tuple(int(v) for v in rng.integers(1, 30, 2)), dtype=np.uint8)
               for _ in WINDOWS]
-    check(frames, WINDOWS, seed=seed)
+    check(frames, WINDOWS, seed=seed, well_formed=well_formed)
 
 
 @pytest.mark.parametrize("seed", [1, 2])

@@ -40,18 +40,19 @@ def synthetic_roi(rng, rows, cols):
     return gray, marker
 
 
-def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=True):
+def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=True,
+        well_formed=False):
     """The cases through a RoiSegment, checked against golden. Not standalone (the top's), it
     takes the ROI thresholds' mask instead of the gray ROI and gives no moments."""
     pixels = sum(gray.size for gray, _ in cases)
     markers = [b for _, mk in cases for b in frame_beats(mk.astype(int))]
     outputs = {"silhouette": (pixel_layout(1), pixels), "status": (status_layout, len(cases))}
     if standalone:
-        dut = RoiSegment(k=k, max_roi=MAX_ROI)
+        dut = RoiSegment(k=k, max_roi=MAX_ROI, well_formed=well_formed)
         first = {"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)])}
         outputs["moments"] = (moments_layout(MAX_ROI, MAX_ROI), len(cases))
     else:
-        dut = RoiSegment(max_roi=MAX_ROI, standalone=False)
+        dut = RoiSegment(max_roi=MAX_ROI, standalone=False, well_formed=well_formed)
         masks = [golden.adaptive_threshold(g, k, c, golden.Polarity.BOTH).astype(int)
                  for g, _ in cases]
         first = {"mask": (pixel_layout(1), [b for mask in masks for b in frame_beats(mask)])}
@@ -84,10 +85,11 @@ def test_segment_amaranth(seed):
     assert results[0].moments.count > 0, "the aircraft's silhouette should not be empty"
 
 
-@pytest.mark.parametrize("seed", [4, 5])
-def test_segment_amaranth_on_a_thresholded_mask(seed):
-    """The top's mode: the closing and the recall alone, on the shared threshold's mask."""
-    results = run(cases(seed), k=7, c=8, seed=seed, standalone=False)
+@pytest.mark.parametrize("seed, well_formed", [(4, False), (5, True)])
+def test_segment_amaranth_on_a_thresholded_mask(seed, well_formed):
+    """The top's mode: the closing and the recall alone, on the shared threshold's mask; as the
+    top builds it, without the malformed-frame checks (docs/malformed.md), for one seed."""
+    results = run(cases(seed), k=7, c=8, seed=seed, standalone=False, well_formed=well_formed)
     assert results[0].moments.count > 0
 
 

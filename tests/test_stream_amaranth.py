@@ -1,13 +1,15 @@
 # amaranth: UnusedElaboratable=no
 """The stream plumbing of the top in Amaranth's simulator: the pipeline register keeps every
 beat in order under random gaps on both sides and runs at one beat per cycle; the frame merge
-passes whole frames of several streams, never interleaved."""
+passes whole frames of several streams, never interleaved; a frame position built for
+well-formed streams shows them as the checking one does."""
 
 import random
 
 import pytest
 from amaranth.sim import Simulator
 
+from lanner.rtl.frame import FramePosition
 from lanner.rtl.stream import FrameMerge, Register, pixel_layout
 from lanner.sim.amaranth_stream import receive, run_stream_kernel, send
 from lanner.sim.frames import frame_beats
@@ -96,3 +98,36 @@ def test_frame_merge_passes_whole_frames(seed):
 def test_frame_merge_rejects_one_input():
     with pytest.raises(ValueError, match="at least 2, not 1"):
         FrameMerge(LAYOUT, 1)
+
+
+def test_a_well_formed_position_counts_as_the_checked_one():
+    """The top's positions leave the checks out (docs/malformed.md): on well-formed frames, with
+    idle cycles between beats, they show every beat where the checked one does."""
+    rng = random.Random(5)
+    shapes = [rng.choice([(1, 1), (3, 7), (5, 1), (4, 9), (16, 16)]) for _ in range(12)]
+    frames = [frame_beats([[0] * width] * height) for height, width in shapes]
+    stream = [(beat["sof"], beat["eol"], beat["eof"]) for frame in frames for beat in frame]
+    names = ("x", "y", "first_line", "last_x", "ok", "done", "error")
+    seen = {}
+    for well_formed in (False, True):
+        dut = FramePosition(max_beats=16, max_lines=16, well_formed=well_formed)
+        shown = seen[well_formed] = []
+
+        async def bench(ctx, dut=dut, shown=shown):
+            for markers in stream:
+                while rng.random() < 0.3:                   # an idle cycle
+                    ctx.set(dut.beat, 0)
+                    await ctx.tick()
+                ctx.set(dut.beat, 1)
+                for port, value in zip((dut.sof, dut.eol, dut.eof), markers):
+                    ctx.set(port, value)
+                shown.append(tuple(ctx.get(getattr(dut, name)) for name in names))
+                await ctx.tick()
+
+        sim = Simulator(dut)
+        sim.add_clock(1e-8)
+        sim.add_testbench(bench)
+        sim.run()
+    assert seen[True] == seen[False]
+    assert all(beat[4] and not beat[6] for beat in seen[True])
+    assert sum(beat[5] for beat in seen[True]) == len(frames)

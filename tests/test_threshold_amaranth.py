@@ -16,6 +16,9 @@ from lanner.sim.frames import FrameMismatch, check_beats, frame_beats
 
 SEEDS = [1, 2, 3]
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+# The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
+# each case runs that build too, bit-exact on the same well-formed frames.
+CHECKS = [(1, False), (2, False), (3, False), (1, True)]
 
 
 def frames_for(rng, lanes):
@@ -27,7 +30,8 @@ def frames_for(rng, lanes):
     return frames
 
 
-def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=64, window=None):
+def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=64, window=None,
+        well_formed=False):
     """``k`` is the build's window; ``window`` the runtime one (default: k)."""
     used = k if window is None else window
     if expected is None:
@@ -40,18 +44,19 @@ def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=
             ctx.set(dut.window, window)
 
     check_stream_kernel(
-        lambda: AdaptiveThreshold(max_width=max_width, k=k, lanes=lanes), frames, expected,
+        lambda: AdaptiveThreshold(max_width=max_width, k=k, lanes=lanes, well_formed=well_formed),
+        frames, expected,
         lanes=lanes, in_layout=pixel_layout(8, lanes), out_layout=pixel_layout(1, lanes),
         seed=seed, gaps=GAPS[seed % 3], setup=setup, vcd=tmp_path / "threshold.vcd",
         idle_limit=4000)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
 @pytest.mark.parametrize("k", [3, 5, 9])
-def test_threshold_amaranth_lanes1(seed, k, tmp_path):
+def test_threshold_amaranth_lanes1(seed, well_formed, k, tmp_path):
     rng = np.random.default_rng(seed)
     c = int(rng.integers(-10, 11))
-    run(frames_for(rng, 1), k, c, Polarity.BOTH, seed, 1, tmp_path)
+    run(frames_for(rng, 1), k, c, Polarity.BOTH, seed, 1, tmp_path, well_formed=well_formed)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -98,10 +103,10 @@ def test_threshold_rejects_bad_build_parameters(kwargs, message):
         AdaptiveThreshold(**kwargs)
 
 
-def run_shared(streams, seed, vcd):
+def run_shared(streams, seed, vcd, well_formed=False):
     """Both streams of ``streams`` ((frames, window, c, polarity) each) through one
     SharedThreshold at once, under random gaps on all four ports; the output beats of each."""
-    dut = SharedThreshold(max_width=64, k=7)
+    dut = SharedThreshold(max_width=64, k=7, well_formed=well_formed)
     got = [[], []]
 
     def source(n, frames, window, c, polarity):
@@ -130,15 +135,15 @@ def run_shared(streams, seed, vcd):
     return got
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_shared_threshold_serves_two_streams_with_their_parameters(seed, tmp_path):
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
+def test_shared_threshold_serves_two_streams_with_their_parameters(seed, well_formed, tmp_path):
     """Frames of both streams arrive at once and take turns; each is thresholded exactly with its
     own stream's window, offset and polarity; stream 0's marks come with their gray pixels."""
     rng = np.random.default_rng(seed)
     frames = [[rng.integers(0, 256, shape, dtype=np.uint8) for shape in shapes]
               for shapes in ([(9, 40), (5, 64), (1, 1)], [(7, 7), (3, 12), (13, 5), (1, 9)])]
     streams = [(frames[0], 5, 4, Polarity.DARK), (frames[1], 7, -3, Polarity.BOTH)]
-    got = run_shared(streams, seed, tmp_path / "shared.vcd")
+    got = run_shared(streams, seed, tmp_path / "shared.vcd", well_formed)
     for n, (stream_frames, window, c, polarity) in enumerate(streams):
         pixels = 2 if n == 0 else 0         # bits 1 to 8 of stream 0: the gray pixel
         check_beats([adaptive_threshold(f, window, c, polarity).astype(int) + pixels * f.astype(int)
