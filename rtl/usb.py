@@ -27,7 +27,8 @@ from usb_protocol.types import USBTransferType
 from .stream import Register
 
 __all__ = ["VID", "PID", "EP_OUT", "EP_IN", "INTERFACE", "MAX_PACKET", "MANUFACTURER", "PRODUCT",
-           "RX_DEPTH", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbBridge", "UsbDevice"]
+           "RX_DEPTH", "RX_MORE", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbBridge",
+           "UsbDevice"]
 
 VID = 0x1209            # pid.codes
 PID = 0x0001            # pid.codes test PID
@@ -39,10 +40,12 @@ MANUFACTURER = "lanner"
 PRODUCT = "lanner sense-and-avoid front end"
 # Bytes buffered between the endpoints and the core. RX covers what arrives at the full bulk
 # rate while the pipeline finishes a frame (its ROI work, its record) before it takes the next
-# one's bytes: 10.7 KB waited with frames back to back in the slow test (docs/hardware.md).
-# TX only crosses clocks: LUNA's IN endpoint buffers two packets behind it, and 16 bytes fit
-# LUT RAM where 256 took a block RAM.
-RX_DEPTH = 16384
+# one's bytes: 10.7 KB waited with frames back to back in the slow test (docs/hardware.md), so
+# 8 KB across the clocks and 4 KB more behind them (12 KB in six block RAMs; a single FIFO's
+# depth is a power of 2, and 16 KB took eight). TX only crosses clocks: LUNA's IN endpoint
+# buffers two packets behind it, and 16 bytes fit LUT RAM where 256 took a block RAM.
+RX_DEPTH = 8192
+RX_MORE = 4096
 TX_DEPTH = 16
 
 
@@ -116,8 +119,10 @@ class UsbBridge(wiring.Component):
     core : wiring.Component
         With ``i: In(stream.Signature(8))`` and ``o: Out(stream.Signature(8))`` (the top).
     rx_depth : int
-        Bytes buffered towards the core (a power of 2): what covers the core's longest pause
-        at the USB rate (``docs/hardware.md``).
+        Bytes buffered towards the core across the clocks (a power of 2).
+    rx_more : int
+        Bytes buffered after them, in the core's domain (0: none). With ``rx_depth``, what
+        covers the core's longest pause at the USB rate (``docs/hardware.md``).
     tx_depth : int
         Bytes buffered from the core (a power of 2).
     domain : str
@@ -133,12 +138,16 @@ class UsbBridge(wiring.Component):
         Nothing is waiting in ``tx`` (``usb`` domain).
     """
 
-    def __init__(self, core, *, rx_depth=RX_DEPTH, tx_depth=TX_DEPTH, domain="sync"):
+    def __init__(self, core, *, rx_depth=RX_DEPTH, rx_more=RX_MORE, tx_depth=TX_DEPTH,
+                 domain="sync"):
         for name, depth in (("rx_depth", rx_depth), ("tx_depth", tx_depth)):
             if not isinstance(depth, int) or depth < 2 or depth & (depth - 1):
                 raise ValueError(f"{name} must be a power of 2 of at least 2, not {depth!r}")
+        if not isinstance(rx_more, int) or isinstance(rx_more, bool) or rx_more < 0:
+            raise ValueError(f"rx_more must be a non-negative integer, not {rx_more!r}")
         self._core = core
         self._rx_depth = rx_depth
+        self._rx_more = rx_more
         self._tx_depth = tx_depth
         self._domain = domain
         super().__init__({"rx": In(stream.Signature(8)), "tx": Out(stream.Signature(8)),
@@ -154,7 +163,13 @@ class UsbBridge(wiring.Component):
         m.submodules.rx_reg = rx_reg = DomainRenamer(self._domain)(Register(8))
         m.submodules.core = core = self._core
         wiring.connect(m, wiring.flipped(self.rx), rx.w_stream)
-        wiring.connect(m, rx.r_stream, rx_reg.i)
+        if self._rx_more:
+            m.submodules.rx_more = more = DomainRenamer(self._domain)(
+                fifo.SyncFIFOBuffered(width=8, depth=self._rx_more))
+            wiring.connect(m, rx.r_stream, more.w_stream)
+            wiring.connect(m, more.r_stream, rx_reg.i)
+        else:
+            wiring.connect(m, rx.r_stream, rx_reg.i)
         wiring.connect(m, rx_reg.o, core.i)
         wiring.connect(m, core.o, tx.w_stream)
         wiring.connect(m, tx.r_stream, wiring.flipped(self.tx))
@@ -173,7 +188,7 @@ class UsbDevice(Elaboratable):
     ----------
     bus : ULPI resource
         The PHY, as ``platform.request`` returns it.
-    core, rx_depth, tx_depth, domain
+    core, rx_depth, rx_more, tx_depth, domain
         As for :class:`UsbBridge`.
     """
 

@@ -74,6 +74,12 @@ def test_usb_bridge_fifo_depths(depth):
         UsbBridge(None, rx_depth=depth)
 
 
+@pytest.mark.parametrize("more", [-1, "8", 1.5, True])
+def test_usb_bridge_rx_more(more):
+    with pytest.raises(ValueError, match=f"rx_more must be a non-negative integer, not {more!r}"):
+        UsbBridge(None, rx_more=more)
+
+
 def test_usb_device_elaborates_on_cynthion():
     # The Cynthion board design with a small top, up to the build files (no synthesis): the
     # AUX port's ULPI pins are constrained, LUNA's PLL clocks both domains.

@@ -126,7 +126,7 @@ def test_cynthion_build_at_usb_rate():
     # and back to back (a file), and never more bytes waiting than the device buffers
     # (rtl.usb.UsbBridge's FIFO and the OUT endpoint's second packet): the host is never NAKed.
     from lanner.bitstream.boards import TARGETS
-    from lanner.rtl.usb import MAX_PACKET, RX_DEPTH
+    from lanner.rtl.usb import MAX_PACKET, RX_DEPTH, RX_MORE
 
     build = TARGETS["cynthion"].build
     camera = Camera(build.max_width, build.max_height, 40.0)
@@ -141,6 +141,6 @@ def test_cynthion_build_at_usb_rate():
     assert sum(r.detected for r in results(golden)) > 5
     together = FastModel(build)
     assert first_difference(golden, together.feed(b"".join(packets), rate=USB_HS_BULK_RATE)) is None
-    buffered = RX_DEPTH + MAX_PACKET
+    buffered = RX_DEPTH + RX_MORE + MAX_PACKET
     waited = {"one at a time": model.max_backlog, "back to back": together.max_backlog}
     assert max(waited.values()) <= buffered, f"bytes waited: {waited}, {buffered} buffered"

@@ -32,7 +32,7 @@ def stream_bytes(seed):
 def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
     data = stream_bytes(seed)
     expected = Device(BUILD).feed(data)
-    dut = UsbBridge(Top(BUILD), rx_depth=64, tx_depth=16)
+    dut = UsbBridge(Top(BUILD), rx_depth=64, rx_more=24, tx_depth=16)
     rng = random.Random(seed)
     got = []
 
