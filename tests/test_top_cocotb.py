@@ -4,7 +4,7 @@ both sides, three seeds, equal to the golden device's bytes."""
 import numpy as np
 import pytest
 
-from lanner.golden.protocol import config_packet, frame_packet
+from lanner.golden.protocol import config_packet, frame_packet, record, split_records
 from lanner.golden.system import Config
 from lanner.golden.top import Device
 from lanner.host.bench import COCOTB_BUILD
@@ -25,9 +25,14 @@ def top_build():
 def _run(top_build, build_root, name, data, flip=False):
     run_dir = build_root / "top" / name
     run_dir.mkdir(parents=True, exist_ok=True)
-    expected = bytearray(Device(BUILD).feed(data))
+    expected = Device(BUILD).feed(data)
     if flip:
-        expected[len(expected) // 2] ^= 1
+        # A bit of the first record's payload, under a good CRC: a golden record with a wrong
+        # field, which the comparison must locate.
+        (kind, seq, payload), *others = split_records(expected)[0]
+        payload = bytearray(payload)
+        payload[len(payload) // 2] ^= 1
+        expected = record(kind, seq, bytes(payload)) + b"".join(record(*r) for r in others)
     (run_dir / "input.bin").write_bytes(data)
     (run_dir / "expected.bin").write_bytes(bytes(expected))
     runner.run(top_build, MODULE, "byte_streams",
@@ -50,7 +55,7 @@ def test_top_tracks_under_backpressure(top_build, build_root):
 
 
 def test_top_damaged_stream_under_backpressure(top_build, build_root):
-    data, _ = packet_stream(5, count=20, max_side=12, max_width=BUILD["max_width"])
+    data, _ = packet_stream(5, count=20, max_side=12, max_width=BUILD.max_width)
     _run(top_build, build_root, "damaged", data)
 
 
