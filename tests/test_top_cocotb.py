@@ -27,14 +27,14 @@ def _run(top_build, build_root, name, data, flip=False):
     run_dir.mkdir(parents=True, exist_ok=True)
     expected = Device(BUILD).feed(data)
     if flip:
-        # A wrong expectation that is a well-formed record: one payload bit of the first record
-        # flipped and its CRC made anew, so the testbench must find the field that differs.
-        (kind, seq, payload), *rest = split_records(expected)[0]
+        # A bit of the first record's payload, under a good CRC: a golden record with a wrong
+        # field, which the comparison must locate.
+        (kind, seq, payload), *others = split_records(expected)[0]
         payload = bytearray(payload)
         payload[len(payload) // 2] ^= 1
-        expected = record(kind, seq, bytes(payload)) + b"".join(record(*r) for r in rest)
+        expected = record(kind, seq, bytes(payload)) + b"".join(record(*r) for r in others)
     (run_dir / "input.bin").write_bytes(data)
-    (run_dir / "expected.bin").write_bytes(expected)
+    (run_dir / "expected.bin").write_bytes(bytes(expected))
     runner.run(top_build, MODULE, "byte_streams",
                {"seeds": [1, 2, 3], "input": str(run_dir / "input.bin"),
                 "expected": str(run_dir / "expected.bin")}, run_dir)
