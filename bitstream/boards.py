@@ -1,16 +1,19 @@
 """Board targets: which platform, which gateware on it, at which sizes, within which budget.
 
-``cynthion`` is the product (DESIGN §8): Cynthion r1.4's LFE5U-12F, the top behind LUNA's
-high-speed device on the AUX port's ULPI PHY, sized to fit the 12F's data sheet although
-nextpnr models it on a 25F die. ``ulx3s-85f`` is for comparison: the pipeline at the sizes of
-the fast model (frames 2304 wide, windows to 15, ROI 128) on ULX3S's LFE5U-85F, which has no
-high-speed PHY; its byte streams go over the board's FTDI serial port at 1 Mbaud.
+Both boards carry the top behind one USB device (:class:`lanner.rtl.usb.UsbDevice`: LUNA's
+high-speed device on a ULPI PHY, the same descriptors and endpoints); only the PHY and the
+clocks differ (docs/hardware.md). ``cynthion``: Cynthion r1.4's LFE5U-12F, sized to fit the
+12F's data sheet although nextpnr models it on a 25F die. ``ecpix5-85f``: the ECPIX-5's
+LFE5UM5G-85F with the whole detector at the sizes of the fast model (frames to 2304 × 2304,
+windows to 15, ROI 128), its pipeline on a PLL of its own.
 """
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from amaranth.hdl import *
+
+from ..rtl.usb import RX_DEPTH
 
 __all__ = ["Target", "TARGETS", "target"]
 
@@ -20,9 +23,9 @@ def _cynthion():
     return CynthionPlatformRev1D4()
 
 
-def _ulx3s_85f():
-    from amaranth_boards.ulx3s import ULX3S_85F_Platform
-    return ULX3S_85F_Platform()
+def _ecpix5_85f():
+    from amaranth_boards.ecpix5 import ECPIX585Platform
+    return ECPIX585Platform()
 
 
 @dataclass(frozen=True)
@@ -71,61 +74,85 @@ class Target:
 
 
 class _UsbBoard(Elaboratable):
-    """Clocks, the USB device and the top, on a LUNA platform."""
+    """Clocks, the USB device and the top: what every board shares.
+
+    A board says where its ULPI PHY is (:meth:`phy`), which elaboratable makes the ``usb`` and
+    ``sync`` domains (:meth:`clocks`), the pipeline's clock (``SYNC_MHZ``) and how many bytes
+    wait for the pipeline (``RX_DEPTH``, :class:`lanner.rtl.usb.UsbBridge`; the Cynthion's by
+    default).
+    """
+
+    SYNC_MHZ = None
+    RX_DEPTH = RX_DEPTH
 
     def __init__(self, build):
         self._build = build
+
+    def phy(self, platform):
+        """The ULPI resource."""
+        raise NotImplementedError
+
+    def clocks(self, platform):
+        """The elaboratable that makes the ``usb`` and ``sync`` domains."""
+        raise NotImplementedError
 
     def elaborate(self, platform):
         from ..rtl.top import Top
         from ..rtl.usb import UsbDevice
 
         m = Module()
-        # LUNA's PLL: usb and sync at 60 MHz from the board's oscillator (docs/hardware.md).
-        m.submodules.clocks = platform.clock_domain_generator(
-            clock_frequencies={"fast": 240, "sync": 60, "usb": 60})
-        bus = platform.request(platform.default_usb_connection)
-        m.submodules.device = UsbDevice(bus, Top(**self._build))
+        m.submodules.clocks = self.clocks(platform)
+        m.submodules.device = UsbDevice(self.phy(platform), Top(**self._build),
+                                        rx_depth=self.RX_DEPTH)
         return m
 
 
-class _SerialBoard(Elaboratable):
-    """The top behind the board's serial port, clocked by the board's oscillator."""
+class _Cynthion(_UsbBoard):
+    """The AUX port's PHY, clocked by the FPGA; LUNA's PLL makes ``usb`` and ``sync``, both 60
+    MHz, from the board's 60 MHz oscillator."""
 
-    BAUD = 1_000_000
-    # The line has no flow control: a full queue would drop bytes. It fills only while the top
-    # does a frame's ROI work, at most ~4.2 M clocks at the 85F's sizes (a 128 x 128 ROI, 255
-    # recall passes, the configuration's cap), when 17 kB arrive at 100 kB/s.
-    RX_DEPTH = 32768
+    SYNC_MHZ = 60
 
-    def __init__(self, build):
-        self._build = build
+    def phy(self, platform):
+        return platform.request(platform.default_usb_connection)
 
-    def elaborate(self, platform):
-        from amaranth.lib import fifo, io, wiring
+    def clocks(self, platform):
+        return platform.clock_domain_generator(
+            clock_frequencies={"fast": 240, "sync": self.SYNC_MHZ, "usb": 60})
 
-        from ..rtl.top import Top
-        from ..rtl.uart import UartRx, UartTx
 
+class _Ecpix5(_UsbBoard):
+    """The USB-C port's USB3300, which clocks ``usb`` at 60 MHz itself (LUNA takes the PHY's
+    clock: ``handle_clocking``); ``sync`` from the 100 MHz oscillator through a PLL."""
+
+    # Above the bulk rate with room for a frame's ROI work; timing met with margin over seeds
+    # (docs/hardware.md, "The ECPIX-5 design").
+    SYNC_MHZ = 62.5
+    # What arrives at the bulk rate during a frame's ROI work: a full 128 x 128 ROI with up to
+    # 6 recall passes (real targets take 2 to 4) before the host is NAKed.
+    RX_DEPTH = 131072
+
+    def phy(self, platform):
+        bus = platform.request("ulpi")
+        # Unconstrained, nextpnr would check the PHY's clock against its 12 MHz default. On the
+        # pin: the names of the nets behind it do not survive synthesis.
+        pin = next(port for pin, port, _ in platform.iter_pins() if pin is bus.clk)
+        platform.add_clock_constraint(pin.io, 60e6)
+        return bus
+
+    def clocks(self, platform):
+        from .clocks import Ecp5Pll
+
+        clock = platform.request(platform.default_clk, dir="i").i
         m = Module()
-        divisor = round(platform.default_clk_frequency / self.BAUD)
-        uart = platform.request("uart", 0, dir="-")
-        m.submodules.rx_pin = rx_pin = io.Buffer("i", uart.rx)
-        m.submodules.tx_pin = tx_pin = io.Buffer("o", uart.tx)
-        m.submodules.rx = rx = UartRx(divisor)
-        m.submodules.tx = tx = UartTx(divisor)
-        m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=self.RX_DEPTH)
-        m.submodules.top = top = Top(**self._build)
-        m.d.comb += [rx.rx.eq(rx_pin.i), tx_pin.o.eq(tx.tx)]
-        wiring.connect(m, rx.o, queue.w_stream)
-        wiring.connect(m, queue.r_stream, top.i)
-        wiring.connect(m, top.o, tx.i)
+        m.domains.usb = ClockDomain()
+        m.submodules.pll = Ecp5Pll(clock, platform.default_clk_frequency / 1e6, self.SYNC_MHZ)
         return m
 
 
 TARGETS = {
     "cynthion": Target(
-        name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_UsbBoard,
+        name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_Cynthion,
         build=dict(max_width=640, max_height=512, max_roi=64, max_window=7),
         budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28},
         overrides={
@@ -135,10 +162,13 @@ TARGETS = {
             # 400 LUT4 fewer in all, the record encoder's byte multiplexer most (docs/hardware.md).
             "synth_opts": "-nowidelut",
         }),
-    "ulx3s-85f": Target(
-        name="ulx3s-85f", board="ULX3S (LFE5U-85F)", make_platform=_ulx3s_85f,
-        make_design=_SerialBoard,
-        build=dict(max_width=2304, max_height=1152, max_roi=128, max_window=15), budget=None),
+    "ecpix5-85f": Target(
+        name="ecpix5-85f", board="ECPIX-5 85F", make_platform=_ecpix5_85f, make_design=_Ecpix5,
+        # The fast model's default build: `--backend sim` runs what this board runs.
+        build=dict(max_width=2304, max_height=2304, max_roi=128, max_window=15),
+        # The LFE5UM5G-85F (ECP5 family data sheet: 84K LUTs, 208 sysMEM blocks, 156 18x18
+        # multipliers; the exact LUT and FF counts are the die's, as nextpnr reports them).
+        budget={"lut4": 83_640, "ff": 83_640, "ebr": 208, "mult18": 156}),
 }
 
 

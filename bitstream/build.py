@@ -29,9 +29,15 @@ class BuildError(RuntimeError):
 
 
 def _clock_name(net):
-    """A domain's name from nextpnr's clock net (``$glbnet$clocks.clk_sync`` → ``sync``)."""
+    """A domain's name from nextpnr's clock net: LUNA names its clocks ``clk_<domain>``
+    (``$glbnet$clocks.clk_usb`` → ``usb``), Amaranth ``<domain>_clk``, and ``clk`` for
+    ``sync`` (``$glbnet$clocks.pll.clk`` → ``sync``)."""
     name = net.rsplit("$", 1)[-1].rsplit(".", 1)[-1]
-    return name[4:] if name.startswith("clk_") else name
+    if name == "clk":
+        return "sync"
+    if name.startswith("clk_"):
+        return name[4:]
+    return name[:-4] if name.endswith("_clk") else name
 
 
 def parse_nextpnr_report(report, budget=None):
@@ -110,6 +116,7 @@ def build(board, out_dir, *, seed=1):
         "build": target.build,
         **parse_nextpnr_report(nextpnr, target.budget),
         "bitstream": str(out_dir / f"{NAME}.bit"),
+        "seed": seed,
         "seconds": round(time.monotonic() - started, 1),
     }
     (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -249,7 +249,7 @@ def _build(args):
     print(f"building {args.board} into {out} (Yosys, nextpnr-ecp5, ecppack; a few minutes)",
           flush=True)
     try:
-        report = build(args.board, out)
+        report = build(args.board, out, seed=args.seed)
     except BuildError as error:
         print(f"lanner build: error: {error}", file=sys.stderr)
         return 2
@@ -257,7 +257,8 @@ def _build(args):
                        for name in report["fmax_mhz"])
     print(f"{report['board']} ({report['device']}): {report['lut4']} LUT4, {report['ff']} FF, "
           f"{report['ebr']} EBR, {report['mult18']} MULT18; Fmax/target {clocks}")
-    print(f"bitstream {report['bitstream']}, report {Path(out) / 'report.json'}")
+    print(f"bitstream {report['bitstream']}, report {Path(out) / 'report.json'}, "
+          f"{report['seconds']:.0f} s")
     failures = [f"{name} misses {report['target_mhz'][name]} MHz by {-slack} MHz"
                 for name, slack in report["slack_mhz"].items() if slack < 0]
     over = [f"{key} over budget by {-margin}"
@@ -356,6 +357,9 @@ def main(argv=None):
     build.add_argument("--no-budget", action="store_true",
                        help="do not fail when the design exceeds the board's data-sheet budget "
                             "(timing still counts)")
+    build.add_argument("--seed", type=_positive_int, default=1,
+                       help="nextpnr's placement seed (default: %(default)s); timing varies "
+                            "with it (docs/hardware.md)")
     build.set_defaults(handler=_build)
     args = parser.parse_args(argv)
     try:

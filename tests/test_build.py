@@ -1,12 +1,15 @@
 # amaranth: UnusedElaboratable=no
-"""The bitstream flow without running it: board targets, the USB device's elaboration on the
-Cynthion platform, nextpnr's report turned into report.json, and the CLI's errors. The build
-itself runs in CI (`.ci/run`) and by hand: docs/hardware.md."""
+"""The bitstream flow without running it: board targets, the USB device's elaboration on each
+board's platform, the ECPIX-5's PLL, nextpnr's reports turned into report.json, and the CLI's
+errors. The builds themselves run in CI (`.ci/run`) and by hand: docs/hardware.md."""
 
 import copy
 import dataclasses
+import functools
 import json
+import re
 import warnings
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
@@ -14,11 +17,18 @@ import pytest
 from lanner.bitstream.boards import TARGETS, target
 import lanner.bitstream.build as flow
 from lanner.bitstream.build import BuildError, parse_nextpnr_report
+from lanner.bitstream.clocks import pll_dividers
+from lanner.golden.top import MAX_HEIGHT, MAX_WIDTH
 from lanner.host.cli import main
 from lanner.rtl.usb import UsbBridge
 
+DATA = Path(__file__).parent / "data"
 # nextpnr-ecp5's --report of a Cynthion build (LUNA's device and a loopback core).
-REPORT = json.loads((Path(__file__).parent / "data" / "nextpnr-report.json").read_text())
+REPORT = json.loads((DATA / "nextpnr-report.json").read_text())
+# ... and of `lanner build --board ecpix5-85f` (its utilization and fmax).
+ECPIX5_REPORT = json.loads((DATA / "nextpnr-report-ecpix5.json").read_text())
+SMALL = dict(max_width=32, max_height=16, max_roi=16, max_window=3)
+SYNC_MHZ = TARGETS["ecpix5-85f"].make_design.SYNC_MHZ
 
 
 def test_report_fields_from_nextpnr():
@@ -50,7 +60,7 @@ def test_unreadable_report_is_a_build_error(broken):
 
 
 def test_unknown_board():
-    with pytest.raises(ValueError, match="no board 'icebreaker'; known boards: cynthion, ulx3s-85f"):
+    with pytest.raises(ValueError, match="no board 'icebreaker'; known boards: cynthion, ecpix5-85f"):
         target("icebreaker")
 
 
@@ -73,15 +83,28 @@ def test_usb_bridge_fifo_depths(depth):
         UsbBridge(None, rx_depth=depth)
 
 
+@functools.cache
+def prepare(name):
+    """A board's build files for a small top, without synthesis (once per test process)."""
+    small = dataclasses.replace(TARGETS[name], build=SMALL)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)      # LUNA's Record
+        return small.platform().prepare(small.design(), "lanner", **small.overrides)
+
+
+def module(rtlil, name):
+    """One module's text in an RTLIL file."""
+    start = rtlil.index(f"\nmodule \\{name}\n")
+    return rtlil[start:rtlil.index("\nend\n", start)]
+
+
+DESCRIPTOR_ROM = "lanner.device.usb.USBControlEndpoint.StandardRequestHandler.get_descriptor"
+
+
 def test_usb_device_elaborates_on_cynthion():
     # The Cynthion board design with a small top, up to the build files (no synthesis): the
     # AUX port's ULPI pins are constrained, LUNA's PLL clocks both domains.
-    small = dataclasses.replace(TARGETS["cynthion"], build=dict(
-        max_width=32, max_height=16, max_roi=16, max_window=3))
-    platform = small.platform()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)      # LUNA's Record
-        plan = platform.prepare(small.design(), "lanner", **small.overrides)
+    plan = prepare("cynthion")
     lpf = plan.files["lanner.lpf"]
     for pin in ("F16", "G15", "D16", "E16", "F15", "E15"):       # AUX PHY data, clk, dir, nxt, stp
         assert f'SITE "{pin}"' in lpf
@@ -91,23 +114,94 @@ def test_usb_device_elaborates_on_cynthion():
     script = plan.files["lanner.ys"]
     assert "synth_ecp5 -nowidelut" in script
     assert 'setattr -set ram_style "block" *.get_descriptor/m:rom' in script
-    assert "\nmodule \\lanner.device.usb.USBControlEndpoint.StandardRequestHandler.get_descriptor\n" \
-        in rtlil and "memory width 32 size" in rtlil
+    assert "memory width 32 size" in module(rtlil, DESCRIPTOR_ROM)
 
 
-def test_85f_comparison_elaborates():
-    # The pipeline at the fast model's sizes behind the ULX3S serial port, up to the build files.
-    small = dataclasses.replace(TARGETS["ulx3s-85f"], build=dict(
-        max_width=32, max_height=16, max_roi=16, max_window=3))
-    assert small.device == "LFE5U-85F-6BG381"
-    plan = small.platform().prepare(small.design(), "lanner")
-    assert 'SITE "M1"' in plan.files["lanner.lpf"] and 'SITE "L4"' in plan.files["lanner.lpf"]
+def test_ecpix5_target_is_the_85f_with_the_fast_model_s_build():
+    ecpix5 = TARGETS["ecpix5-85f"]
+    assert ecpix5.device == "LFE5UM5G-85F-8BG554"
+    assert ecpix5.budget == {"lut4": 83_640, "ff": 83_640, "ebr": 208, "mult18": 156}
+    # What `--backend sim` runs by default, and at least the 2304 x 1152 the detector needs.
+    assert ecpix5.build == dict(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=128,
+                                max_window=15)
+    assert ecpix5.build["max_width"] >= 2304 and ecpix5.build["max_height"] >= 1152
 
 
-def canned_report(tmp_path, budget):
-    fields = parse_nextpnr_report(REPORT, budget)
+def test_usb_device_elaborates_on_ecpix5():
+    # The PHY on the USB-C port clocks `usb` (LUNA takes its clock) and is constrained to its
+    # 60 MHz; `sync` comes from the 100 MHz oscillator through the PLL, held in reset until lock.
+    plan = prepare("ecpix5-85f")
+    lpf = plan.files["lanner.lpf"]
+    for pin in ("M26", "L25", "L26", "K25", "K26", "J23", "P25", "H25",   # data
+                "H24", "F22", "F23", "H23", "E23", "K23"):          # clk, dir, nxt, stp, rst; 100 MHz
+        assert f'SITE "{pin}"' in lpf
+    assert 'FREQUENCY PORT "ulpi_0__clk__io" 60000000.0 HZ;' in lpf
+    assert 'FREQUENCY PORT "clk100_0__io" 100000000.0 HZ;' in lpf
+    rtlil = plan.files["lanner.il"]
+    pll = module(rtlil, "lanner.clocks.pll")
+    dividers = pll_dividers(100, SYNC_MHZ)
+    for parameter, value in (("CLKI_DIV", dividers.clki_div), ("CLKFB_DIV", dividers.clkfb_div),
+                             ("CLKOP_DIV", dividers.clkop_div)):
+        assert f"parameter \\{parameter} {value}\n" in pll
+    assert "connect \\CLKI \\clk100_0__i" in pll and "connect \\LOCK \\locked" in pll
+    assert "input 1  \\locked" in module(rtlil, "lanner.clocks.pll.reset")  # the reset synchroniser
+
+
+def test_both_boards_serve_the_same_descriptors():
+    # One device definition (rtl.usb.UsbDevice): the control endpoint's descriptor ROM holds
+    # the same bytes on both boards, beside the same two stream endpoints.
+    cynthion, ecpix5 = (prepare(name).files["lanner.il"] for name in ("cynthion", "ecpix5-85f"))
+    roms = [re.search(r"cell \$meminit_v2 .*?connect \\DATA (\S+)\n", module(rtlil, DESCRIPTOR_ROM),
+                      re.DOTALL).group(1) for rtlil in (cynthion, ecpix5)]
+    assert roms[0] == roms[1] and roms[0].startswith("1760'")       # 55 words of 32 bits
+    for endpoint in ("USBStreamOutEndpoint", "USBStreamInEndpoint"):
+        assert f"\nmodule \\lanner.device.usb.{endpoint}\n" in ecpix5
+
+
+@pytest.mark.parametrize("input_mhz, output_mhz, dividers", [
+    (100, 75, (4, 3, 10)),          # the ECPIX-5's pipeline clock: PFD 25 MHz, VCO 750 MHz
+    (100, 62.5, (8, 5, 12)),
+    (60, 60, (1, 1, 13)),
+])
+def test_pll_dividers(input_mhz, output_mhz, dividers):
+    found = pll_dividers(input_mhz, output_mhz)
+    assert (found.clki_div, found.clkfb_div, found.clkop_div) == dividers
+    assert found.output_mhz == Fraction(str(output_mhz))
+    assert 400 <= found.vco_mhz <= 800 and found.pfd_mhz >= Fraction(3125, 1000)
+
+
+@pytest.mark.parametrize("input_mhz, output_mhz, message", [
+    (100, 66.666, "no ECP5 PLL dividers make exactly 66.666 MHz from 100.0 MHz"),
+    (100, 401, "PLL output must be within 3.125-400 MHz, not 401.0 MHz"),
+    (100, 3, "PLL output must be within 3.125-400 MHz, not 3.0 MHz"),
+    (5, 60, "PLL input must be within 8-400 MHz, not 5.0 MHz"),
+])
+def test_pll_dividers_refuse(input_mhz, output_mhz, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        pll_dividers(input_mhz, output_mhz)
+
+
+def test_ecpix5_report_names_both_clocks():
+    # Amaranth names the PLL's net `clk` (sync) and the PHY's `usb_clk`; LUNA `clk_usb`.
+    fields = parse_nextpnr_report(ECPIX5_REPORT, TARGETS["ecpix5-85f"].budget)
+    assert set(fields["fmax_mhz"]) == {"sync", "usb"}
+    assert fields["target_mhz"] == {"sync": SYNC_MHZ, "usb": 60.0}
+    assert fields["pll"] == 1 and fields["budget_met"] and fields["timing_met"]
+
+
+def test_ecpix5_budget_is_the_whole_85f():
+    # Unlike the 12F (modelled on a 25F die), the 85F's die is the part: the budget is what
+    # nextpnr says the device has.
+    available = {key: ECPIX5_REPORT["utilization"][cell]["available"]
+                 for key, cell in (("lut4", "TRELLIS_COMB"), ("ff", "TRELLIS_FF"),
+                                   ("ebr", "DP16KD"), ("mult18", "MULT18X18D"))}
+    assert TARGETS["ecpix5-85f"].budget == available
+
+
+def canned_report(tmp_path, budget, nextpnr=REPORT):
+    fields = parse_nextpnr_report(nextpnr, budget)
     return {"board": "Cynthion r1.4", "device": "LFE5U-12F-8BG256", **fields,
-            "bitstream": str(tmp_path / "lanner.bit")}
+            "bitstream": str(tmp_path / "lanner.bit"), "seconds": 330.0}
 
 
 @pytest.mark.parametrize("budget, flags, code, message", [
@@ -117,7 +211,7 @@ def canned_report(tmp_path, budget):
 ])
 def test_cli_build_exit_codes(monkeypatch, tmp_path, capsys, budget, flags, code, message):
     # The flow itself is not run here: the CLI's verdict on a report.
-    monkeypatch.setattr(flow, "build", lambda board, out: canned_report(tmp_path, budget))
+    monkeypatch.setattr(flow, "build", lambda board, out, seed: canned_report(tmp_path, budget))
     assert main(["build", "--out", str(tmp_path), *flags]) == code
     out, err = capsys.readouterr()
     assert message in out + err
@@ -125,16 +219,29 @@ def test_cli_build_exit_codes(monkeypatch, tmp_path, capsys, budget, flags, code
     assert ("within budget" in out) == (budget["lut4"] >= 1977)
 
 
+def test_cli_builds_the_board_and_seed_asked_for(monkeypatch, tmp_path, capsys):
+    asked = []
+
+    def build(board, out, seed):
+        asked.append((board, seed))
+        return canned_report(tmp_path, TARGETS[board].budget, ECPIX5_REPORT)
+    monkeypatch.setattr(flow, "build", build)
+    assert main(["build", "--board", "ecpix5-85f", "--seed", "2", "--out", str(tmp_path)]) == 0
+    assert asked == [("ecpix5-85f", 2)]
+    out = capsys.readouterr().out
+    assert "sync 73.6/62.5 MHz, usb 108.5/60.0 MHz" in out and "within budget" in out
+
+
 def test_cli_build_missed_timing(monkeypatch, tmp_path, capsys):
     report = canned_report(tmp_path, None)
     report["slack_mhz"]["usb"] = -2.5
-    monkeypatch.setattr(flow, "build", lambda board, out: report)
+    monkeypatch.setattr(flow, "build", lambda board, out, seed: report)
     assert main(["build", "--out", str(tmp_path), "--no-budget"]) == 1
     assert "usb misses 60.0 MHz by 2.5 MHz" in capsys.readouterr().err
 
 
 def test_cli_build_tool_failure(monkeypatch, tmp_path, capsys):
-    def fail(board, out):
+    def fail(board, out, seed):
         raise BuildError("the build of cynthion failed (ERROR: boom); see build.log")
     monkeypatch.setattr(flow, "build", fail)
     assert main(["build", "--out", str(tmp_path)]) == 2
