@@ -96,6 +96,8 @@ def _mhz(value):
 class Ecp5Pll(Elaboratable):
     """A clock domain driven by one ``EHXPLLL`` output, held in reset until the PLL locks.
 
+    nextpnr derives the output's frequency constraint from the input's and the dividers.
+
     Parameters
     ----------
     clock : Signal
@@ -104,8 +106,6 @@ class Ecp5Pll(Elaboratable):
         See :func:`pll_dividers`.
     domain : str
         The domain it creates and clocks.
-
-    nextpnr derives the output's frequency constraint from the input's and the dividers.
 
     Members
     -------
