@@ -1,6 +1,7 @@
 """The gateware top (Verilator fast model, the default build) against the golden device, byte
 for byte: rendered encounters at every cloud level, real frames, damaged streams."""
 
+from fractions import Fraction
 from pathlib import Path
 
 import cv2
@@ -119,33 +120,42 @@ def test_oversize_truncated_and_corrupt(model):
     check(model, data)
 
 
-# USB 2.0 high-speed bulk at its most (13 packets of 512 bytes per 125 µs microframe), in bytes
-# per clock of the Cynthion build's 60 MHz pipeline clock: 53.248 / 60.
-USB_HS_BULK_RATE = (53_248, 60_000)
+# USB 2.0 high-speed bulk at its most: 13 packets of 512 bytes per 125 µs microframe, in bytes
+# per millisecond.
+USB_HS_BULK = 53_248
+# The detector's frames on each board (the Cynthion's whole build, 2304 x 1152 on the 85F) and
+# clouds it acquires in (at 2304 wide, high clouds give no detection in these 20 frames).
+BOARD_SCENES = {"cynthion": ((640, 512), "high"), "ecpix5-85f": ((2304, 1152), "medium")}
 
 
 @pytest.mark.slow
-def test_cynthion_build_at_usb_rate():
-    # The Cynthion build's own sizes: equal to golden at those sizes with the bytes arriving at
-    # the bulk rate, one frame at a time (as from a camera: the device is idle when each starts)
-    # and back to back (a file), and never more bytes waiting than the device buffers
-    # (rtl.usb.UsbBridge's FIFO and the OUT endpoint's second packet): the host is never NAKed.
+@pytest.mark.parametrize("board", sorted(BOARD_SCENES))
+def test_board_build_at_usb_rate(board):
+    # A board's own build: equal to golden at those sizes with the bytes arriving at the bulk
+    # rate in bytes per cycle of the board's pipeline clock, one frame at a time (as from a
+    # camera: the device is idle when each starts) and back to back (a file), and never more
+    # bytes waiting than the device buffers (rtl.usb.UsbBridge's FIFO, the board's RX_DEPTH,
+    # and the OUT endpoint's second packet): the host is never NAKed.
     from lanner.bitstream.boards import TARGETS
-    from lanner.rtl.usb import MAX_PACKET, RX_DEPTH
+    from lanner.rtl.usb import MAX_PACKET
 
-    build = TARGETS["cynthion"].build
-    camera = Camera(build["max_width"], build["max_height"], 40.0)
-    rendered = render_sequence(ENCOUNTERS["head-on"], camera, frames=20, fps=2.0,
-                               clouds="high", seed=5)
+    target = TARGETS[board]
+    build, design = target.build, target.make_design
+    per_cycle = Fraction(USB_HS_BULK, 1000) / Fraction(design.SYNC_MHZ)
+    rate = (per_cycle.numerator, per_cycle.denominator)
+    size, clouds = BOARD_SCENES[board]
+    rendered = render_sequence(ENCOUNTERS["head-on"], Camera(*size, 40.0), frames=20, fps=2.0,
+                               clouds=clouds, seed=5)
     packets = [frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
                for n, (f, _) in enumerate(rendered)]
     model = FastModel(**build)
-    got = b"".join(model.feed(one, rate=USB_HS_BULK_RATE) for one in packets)
+    got = b"".join(model.feed(one, rate=rate) for one in packets)
     golden = Device(**build).feed(b"".join(packets))
     assert first_difference(golden, got) is None
     assert sum(r.detected for r in results(golden)) > 5
     together = FastModel(**build)
-    assert first_difference(golden, together.feed(b"".join(packets), rate=USB_HS_BULK_RATE)) is None
-    buffered = RX_DEPTH + MAX_PACKET
+    assert first_difference(golden, together.feed(b"".join(packets), rate=rate)) is None
+    buffered = design.RX_DEPTH + MAX_PACKET
     waited = {"one at a time": model.max_backlog, "back to back": together.max_backlog}
+    print(f"{board}: bytes waited {waited}, {buffered} buffered")
     assert max(waited.values()) <= buffered, f"bytes waited: {waited}, {buffered} buffered"
