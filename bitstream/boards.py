@@ -5,7 +5,13 @@ high-speed device on a ULPI PHY, the same descriptors and endpoints); only the P
 clocks differ (docs/hardware.md). ``cynthion``: Cynthion r1.4's LFE5U-12F, sized to fit the
 12F's data sheet although nextpnr models it on a 25F die. ``ecpix5-85f``: the ECPIX-5's
 LFE5UM5G-85F with the whole detector at the sizes of the fast model (frames to 2304 × 2304,
-windows to 15, ROI 128), its pipeline on a PLL of its own.
+windows to 15, ROI 128), its pipeline on a PLL of its own: the default build
+(:data:`~lanner.golden.build.DEFAULT_BUILD`), as the golden and sim backends run it when no board
+is named.
+
+A board is one :class:`Target` with one :class:`~lanner.golden.build.Build`: the host runs that
+build in the golden model and the fast model (``lanner run --board``), and the device reports it
+(INFO).
 """
 
 from collections.abc import Callable
@@ -13,6 +19,8 @@ from dataclasses import dataclass, field
 
 from amaranth.hdl import *
 
+from ..golden.build import DEFAULT_BUILD, Build
+from ..golden.system import Config
 from ..rtl.usb import RX_DEPTH
 
 __all__ = ["Target", "TARGETS", "target"]
@@ -38,8 +46,8 @@ class Target:
         ``--board`` value.
     board : str
         The board, as reports name it.
-    build : dict
-        The top's build parameters (:class:`lanner.rtl.top.Top`).
+    build : Build
+        What the bitstream fixes: sizes and the default configuration.
     budget : dict or None
         Data-sheet resources the design must stay within (``lut4``, ``ff``, ``ebr``,
         ``mult18``); None: whatever the device holds.
@@ -53,7 +61,7 @@ class Target:
     """
     name: str
     board: str
-    build: dict
+    build: Build
     budget: dict | None
     make_platform: Callable = field(repr=False)
     make_design: Callable = field(repr=False)
@@ -64,7 +72,7 @@ class Target:
         return self.make_platform()
 
     def design(self):
-        """The board's top-level elaboratable."""
+        """The board's top-level elaboratable, of its build."""
         return self.make_design(self.build)
 
     @property
@@ -102,7 +110,7 @@ class _UsbBoard(Elaboratable):
 
         m = Module()
         m.submodules.clocks = self.clocks(platform)
-        m.submodules.device = UsbDevice(self.phy(platform), Top(**self._build),
+        m.submodules.device = UsbDevice(self.phy(platform), Top(self._build),
                                         rx_depth=self.RX_DEPTH)
         return m
 
@@ -153,7 +161,10 @@ class _Ecpix5(_UsbBoard):
 TARGETS = {
     "cynthion": Target(
         name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_Cynthion,
-        build=dict(max_width=640, max_height=512, max_roi=64, max_window=7),
+        # Windows to 7, ROI 64 and frames to 640 x 512 fit the 12F (docs/hardware.md); the
+        # defaults are measured on this build (docs/eval.md).
+        build=Build(max_width=640, max_height=512, max_roi=64, max_window=7,
+                    config=Config(k_g=7, k_r=7)),
         budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28},
         overrides={
             # LUNA's descriptor ROM (55 words) in block RAM, not logic: one EBR for ~270 LUT4.
@@ -165,7 +176,7 @@ TARGETS = {
     "ecpix5-85f": Target(
         name="ecpix5-85f", board="ECPIX-5 85F", make_platform=_ecpix5_85f, make_design=_Ecpix5,
         # The fast model's default build: `--backend sim` runs what this board runs.
-        build=dict(max_width=2304, max_height=2304, max_roi=128, max_window=15),
+        build=DEFAULT_BUILD,
         # The LFE5UM5G-85F (ECP5 family data sheet: 84K LUTs, 208 sysMEM blocks, 156 18x18
         # multipliers; the exact LUT and FF counts are the die's, as nextpnr reports them).
         budget={"lut4": 83_640, "ff": 83_640, "ebr": 208, "mult18": 156}),

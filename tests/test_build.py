@@ -15,10 +15,10 @@ from pathlib import Path
 import pytest
 
 from lanner.bitstream.boards import TARGETS, target
+from lanner.golden.build import DEFAULT_BUILD, Build
 import lanner.bitstream.build as flow
 from lanner.bitstream.build import BuildError, parse_nextpnr_report
 from lanner.bitstream.clocks import pll_dividers
-from lanner.golden.top import MAX_HEIGHT, MAX_WIDTH
 from lanner.host.cli import main
 from lanner.rtl.usb import UsbBridge
 
@@ -27,7 +27,7 @@ DATA = Path(__file__).parent / "data"
 REPORT = json.loads((DATA / "nextpnr-report.json").read_text())
 # ... and of `lanner build --board ecpix5-85f` (its utilization and fmax).
 ECPIX5_REPORT = json.loads((DATA / "nextpnr-report-ecpix5.json").read_text())
-SMALL = dict(max_width=32, max_height=16, max_roi=16, max_window=3)
+SMALL = Build(max_width=32, max_height=16, max_roi=16, max_window=3)
 SYNC_MHZ = TARGETS["ecpix5-85f"].make_design.SYNC_MHZ
 
 
@@ -117,14 +117,14 @@ def test_usb_device_elaborates_on_cynthion():
     assert "memory width 32 size" in module(rtlil, DESCRIPTOR_ROM)
 
 
-def test_ecpix5_target_is_the_85f_with_the_fast_model_s_build():
+def test_ecpix5_target_is_the_85f_with_the_default_build():
     ecpix5 = TARGETS["ecpix5-85f"]
     assert ecpix5.device == "LFE5UM5G-85F-8BG554"
     assert ecpix5.budget == {"lut4": 83_640, "ff": 83_640, "ebr": 208, "mult18": 156}
     # What `--backend sim` runs by default, and at least the 2304 x 1152 the detector needs.
-    assert ecpix5.build == dict(max_width=MAX_WIDTH, max_height=MAX_HEIGHT, max_roi=128,
-                                max_window=15)
-    assert ecpix5.build["max_width"] >= 2304 and ecpix5.build["max_height"] >= 1152
+    assert ecpix5.build == DEFAULT_BUILD
+    assert ecpix5.build.max_width >= 2304 and ecpix5.build.max_height >= 1152
+    assert (ecpix5.build.max_window, ecpix5.build.max_roi) == (15, 128)
 
 
 def test_usb_device_elaborates_on_ecpix5():
