@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 from amaranth.hdl import *
 
+from ..rtl.usb import RX_DEPTH, TX_DEPTH, UsbDevice
+
 __all__ = ["Target", "TARGETS", "target"]
 
 
@@ -43,10 +45,13 @@ class Target:
     make_platform : callable
         Returns a fresh instance of the board's Amaranth platform.
     make_design : callable
-        Returns the board's top-level elaboratable for the top's build parameters.
+        Returns the board's top-level elaboratable for the target (its build, its USB device).
     overrides : dict
         Amaranth build overrides of the board's toolchain (``synth_opts``,
         ``script_after_read``, ...), on top of those the flow sets itself.
+    usb : dict or None
+        Keyword arguments of the board's :class:`lanner.rtl.usb.UsbDevice` (its FIFO depths);
+        None: the board has no USB device.
     """
     name: str
     board: str
@@ -55,6 +60,7 @@ class Target:
     make_platform: Callable = field(repr=False)
     make_design: Callable = field(repr=False)
     overrides: dict = field(default_factory=dict)
+    usb: dict | None = None
 
     def platform(self):
         """A fresh instance of the board's Amaranth platform."""
@@ -62,7 +68,15 @@ class Target:
 
     def design(self):
         """The board's top-level elaboratable."""
-        return self.make_design(self.build)
+        return self.make_design(self)
+
+    def usb_device(self, bus, core, **kwargs):
+        """The board's USB device carrying ``core`` on ``bus``: its ULPI PHY in the board's
+        design, the UTMI side of one in simulation (``lanner.sim.usb_host``). ``kwargs`` go to
+        :class:`~lanner.rtl.usb.UsbDevice` too (a test's descriptor collection)."""
+        if self.usb is None:
+            raise ValueError(f"board {self.name!r} has no USB device")
+        return UsbDevice(bus, core, **self.usb, **kwargs)
 
     @property
     def device(self):
@@ -73,19 +87,18 @@ class Target:
 class _UsbBoard(Elaboratable):
     """Clocks, the USB device and the top, on a LUNA platform."""
 
-    def __init__(self, build):
-        self._build = build
+    def __init__(self, target):
+        self._target = target
 
     def elaborate(self, platform):
         from ..rtl.top import Top
-        from ..rtl.usb import UsbDevice
 
         m = Module()
         # LUNA's PLL: usb and sync at 60 MHz from the board's oscillator (docs/hardware.md).
         m.submodules.clocks = platform.clock_domain_generator(
             clock_frequencies={"fast": 240, "sync": 60, "usb": 60})
         bus = platform.request(platform.default_usb_connection)
-        m.submodules.device = UsbDevice(bus, Top(**self._build))
+        m.submodules.device = self._target.usb_device(bus, Top(**self._target.build))
         return m
 
 
@@ -98,8 +111,8 @@ class _SerialBoard(Elaboratable):
     # recall passes, the configuration's cap), when 17 kB arrive at 100 kB/s.
     RX_DEPTH = 32768
 
-    def __init__(self, build):
-        self._build = build
+    def __init__(self, target):
+        self._build = target.build
 
     def elaborate(self, platform):
         from amaranth.lib import fifo, io, wiring
@@ -134,7 +147,8 @@ TARGETS = {
             # Wide multiplexers from LUT4s alone, not LUT4 pairs joined by PFUMX/L6MUX: about
             # 400 LUT4 fewer in all, the record encoder's byte multiplexer most (docs/hardware.md).
             "synth_opts": "-nowidelut",
-        }),
+        },
+        usb=dict(rx_depth=RX_DEPTH, tx_depth=TX_DEPTH)),
     "ulx3s-85f": Target(
         name="ulx3s-85f", board="ULX3S (LFE5U-85F)", make_platform=_ulx3s_85f,
         make_design=_SerialBoard,

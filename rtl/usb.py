@@ -10,10 +10,11 @@ One vendor-specific interface with two bulk endpoints of :data:`MAX_PACKET` byte
 speed): :data:`EP_OUT` takes host packets, :data:`EP_IN` sends records
 (``docs/protocol.md``). The IDs are pid.codes' test VID and PID until a PID is allocated.
 
-:class:`UsbDevice` is LUNA's ``USBDevice`` on a ULPI PHY with those endpoints. LUNA's stream
-records stay in this file: :func:`from_luna` and :func:`to_luna` turn them into
-``amaranth.lib.stream`` at the edge, and two ``AsyncFIFO`` cross between LUNA's ``usb`` domain
-and the core's own clock.
+:class:`UsbDevice` is LUNA's ``USBDevice`` with those endpoints, on a board's ULPI PHY or, in
+simulation, on the :data:`UTMI` bus such a PHY presents (what :mod:`lanner.sim.usb_host`'s host
+model drives): one device definition, only the PHY differs. LUNA's stream records stay in this
+file: :func:`from_luna` and :func:`to_luna` turn them into ``amaranth.lib.stream`` at the edge,
+and two ``AsyncFIFO`` cross between LUNA's ``usb`` domain and the core's own clock.
 """
 
 from importlib.metadata import version
@@ -27,7 +28,8 @@ from usb_protocol.types import USBTransferType
 from .stream import Register
 
 __all__ = ["VID", "PID", "EP_OUT", "EP_IN", "INTERFACE", "MAX_PACKET", "MANUFACTURER", "PRODUCT",
-           "RX_DEPTH", "TX_DEPTH", "descriptors", "from_luna", "to_luna", "UsbBridge", "UsbDevice"]
+           "RX_DEPTH", "TX_DEPTH", "UTMI", "descriptors", "from_luna", "to_luna", "UsbBridge",
+           "UsbDevice"]
 
 VID = 0x1209            # pid.codes
 PID = 0x0001            # pid.codes test PID
@@ -42,6 +44,18 @@ PRODUCT = "lanner sense-and-avoid front end"
 # one's bytes: 10.7 KB waited with frames back to back in the slow test (docs/hardware.md).
 RX_DEPTH = 16384
 TX_DEPTH = 256
+
+#: The device's side of a UTMI+ level 0 bus (8 bits at 60 MHz), as LUNA's ``UTMITranslator``
+#: makes it of a ULPI PHY: what a PHY model (the simulated host) drives and watches.
+UTMI = wiring.Signature({
+    "rx_data": In(8), "rx_active": In(1), "rx_valid": In(1), "rx_error": In(1),
+    "tx_data": Out(8), "tx_valid": Out(1), "tx_ready": In(1),
+    "line_state": In(2), "vbus_valid": In(1), "session_valid": In(1), "session_end": In(1),
+    "host_disconnect": In(1), "id_digital": In(1),
+    "xcvr_select": Out(2), "term_select": Out(1), "op_mode": Out(2), "suspend": Out(1),
+    "id_pullup": Out(1), "dm_pulldown": Out(1), "dp_pulldown": Out(1), "chrg_vbus": Out(1),
+    "dischrg_vbus": Out(1), "use_external_vbus_indicator": Out(1),
+})
 
 
 def descriptors(serial=None):
@@ -161,7 +175,7 @@ class UsbBridge(wiring.Component):
 
 
 class UsbDevice(Elaboratable):
-    """LUNA's high-speed device on a ULPI PHY, carrying a core's byte streams.
+    """LUNA's high-speed device carrying a core's byte streams.
 
     Bulk OUT :data:`EP_OUT` → :class:`UsbBridge` → bulk IN :data:`EP_IN`. The control endpoint
     serves :func:`descriptors`. The IN endpoint flushes a short packet whenever nothing more is
@@ -169,14 +183,18 @@ class UsbDevice(Elaboratable):
 
     Parameters
     ----------
-    bus : ULPI resource
-        The PHY, as ``platform.request`` returns it.
+    bus : ULPI resource or :data:`UTMI` interface
+        The PHY: a board's ULPI PHY as ``platform.request`` returns it, or (simulation) the UTMI
+        side of one, ``UTMI.create()``, clocked by the ``usb`` domain at 60 MHz.
     core, rx_depth, tx_depth, domain
         As for :class:`UsbBridge`.
+    collection : usb_protocol.emitters.DeviceDescriptorCollection, optional
+        What the control endpoint serves; :func:`descriptors` by default.
     """
 
-    def __init__(self, bus, core, **bridge):
+    def __init__(self, bus, core, *, collection=None, **bridge):
         self.bus = bus
+        self.collection = collection if collection is not None else descriptors()
         self.bridge = UsbBridge(core, **bridge)
 
     def elaborate(self, platform):
@@ -185,7 +203,12 @@ class UsbDevice(Elaboratable):
 
         m = Module()
         m.submodules.usb = usb = USBDevice(bus=self.bus)
-        usb.add_standard_control_endpoint(descriptors())
+        if isinstance(self.bus, wiring.PureInterface) and self.bus.signature == UTMI:
+            # LUNA takes a bare UTMI bus for its full-speed gateware PHY's (12 MHz); this one
+            # is a ULPI PHY's at 60 MHz, as UTMITranslator presents it: high speed, as on a board.
+            usb.always_fs = False
+            usb.data_clock = 60e6
+        usb.add_standard_control_endpoint(self.collection)
         out_ep = USBStreamOutEndpoint(endpoint_number=EP_OUT & 0x7F, max_packet_size=MAX_PACKET)
         in_ep = USBStreamInEndpoint(endpoint_number=EP_IN & 0x7F, max_packet_size=MAX_PACKET)
         usb.add_endpoint(out_ep)

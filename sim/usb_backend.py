@@ -24,7 +24,7 @@ import usb.util
 from ..rtl.usb import descriptors
 from .fast import FastModel
 
-__all__ = ["SimulatedBackend"]
+__all__ = ["SimulatedBackend", "descriptor_fields"]
 
 _DEVICE = struct.Struct("<BBHBBBBHHHBBBB")
 _CONFIGURATION = struct.Struct("<BBHBBBBB")
@@ -42,6 +42,8 @@ _FIELDS = {
     _ENDPOINT: ("bLength", "bDescriptorType", "bEndpointAddress", "bmAttributes",
                 "wMaxPacketSize", "bInterval"),
 }
+_LAYOUTS = {usb.util.DESC_TYPE_DEVICE: _DEVICE, usb.util.DESC_TYPE_CONFIG: _CONFIGURATION,
+            usb.util.DESC_TYPE_INTERFACE: _INTERFACE, usb.util.DESC_TYPE_ENDPOINT: _ENDPOINT}
 _GET_DESCRIPTOR = 6
 _SET_CONFIGURATION = 9
 # libusb's error codes, as its pyusb backend reports them.
@@ -49,9 +51,15 @@ _LIBUSB_NO_DEVICE = -4
 _LIBUSB_TIMEOUT = -7
 
 
-def _parse(layout, raw, **extra):
-    fields = dict(zip(_FIELDS[layout], layout.unpack_from(raw)))
-    return types.SimpleNamespace(**fields, extra_descriptors=b"", **extra)
+def descriptor_fields(raw):
+    """The fields of a device, configuration (its first 9 bytes), interface or endpoint
+    descriptor (bytes), named as pyusb names them."""
+    layout = _LAYOUTS[raw[1]]
+    return dict(zip(_FIELDS[layout], layout.unpack_from(raw)))
+
+
+def _parse(raw, **extra):
+    return types.SimpleNamespace(**descriptor_fields(raw), extra_descriptors=b"", **extra)
 
 
 class SimulatedBackend(usb.backend.IBackend):
@@ -82,18 +90,17 @@ class SimulatedBackend(usb.backend.IBackend):
         self.changed = threading.Condition()
 
     def _split_configuration(self, raw):
-        self.config_desc = _parse(_CONFIGURATION, raw)
+        self.config_desc = _parse(raw)
         self.interfaces, self.endpoints = [], []
         offset = self.config_desc.bLength
         while offset < len(raw):
             length, kind = raw[offset], raw[offset + 1]
             if kind == usb.util.DESC_TYPE_INTERFACE:
-                self.interfaces.append(_parse(_INTERFACE, raw[offset:]))
+                self.interfaces.append(_parse(raw[offset:]))
                 self.endpoints.append([])
             elif kind == usb.util.DESC_TYPE_ENDPOINT:
                 # pyusb also wants the audio endpoints' two extra fields.
-                self.endpoints[-1].append(_parse(_ENDPOINT, raw[offset:], bRefresh=0,
-                                                 bSynchAddress=0))
+                self.endpoints[-1].append(_parse(raw[offset:], bRefresh=0, bSynchAddress=0))
             offset += length
 
     # Faults ------------------------------------------------------------------------------------
@@ -127,7 +134,7 @@ class SimulatedBackend(usb.backend.IBackend):
 
     def get_device_descriptor(self, dev):
         self._check_present()
-        return _parse(_DEVICE, self.raw[(usb.util.DESC_TYPE_DEVICE, 0)], bus=1, address=1,
+        return _parse(self.raw[(usb.util.DESC_TYPE_DEVICE, 0)], bus=1, address=1,
                       port_number=1, port_numbers=(1,), speed=usb.util.SPEED_HIGH)
 
     def get_configuration_descriptor(self, dev, config):
