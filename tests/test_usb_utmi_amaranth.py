@@ -1,0 +1,143 @@
+"""Each board's USB device in Amaranth's simulator, driven at its UTMI bus by a high-speed host
+(``lanner.sim.usb_host``): LUNA's device with lanner's descriptors and bulk endpoints, the
+stream adapters, the bridge and its FIFOs, and a small build of the top. Enumeration as a host
+does it, bulk sessions against the golden device, flow control, data toggles and faults."""
+
+import struct
+
+import numpy as np
+import pytest
+import usb.control
+import usb.core
+import usb.util
+
+from lanner.bitstream.boards import TARGETS
+from lanner.golden.protocol import config_packet, frame_packet
+from lanner.golden.system import Config
+from lanner.golden.top import Device
+from lanner.rtl.top import Top
+from lanner.rtl.usb import PID, UTMI, VID, descriptors
+from lanner.sim.fast import first_difference
+from lanner.sim.usb_backend import SimulatedBackend, descriptor_fields
+from lanner.sim.usb_host import (CONFIGURATION, DEVICE, DEVICE_QUALIFIER, STRING,
+                                 DescriptorMismatch, check_replies, enumerate_device, simulate)
+
+# The top's build for every case here: small frames keep Amaranth's simulator fast. (The one
+# place that names the top's build parameters.)
+BUILD = dict(max_width=16, max_height=8, max_roi=8, max_window=3)
+CONFIG = Config(k_g=3, k_r=3)
+USB_BOARDS = [name for name, target in TARGETS.items() if target.usb is not None]
+
+
+def design(board, **kwargs):
+    """The board's USB device around the small top, on a UTMI bus; ``(design, bus)``."""
+    bus = UTMI.create(path=("utmi",))
+    return TARGETS[board].usb_device(bus, Top(**BUILD), **kwargs), bus
+
+
+def run(board, scenario, tmp_path=None, **kwargs):
+    dut, bus = design(board)
+    return simulate(dut, bus, scenario, waveform=tmp_path and tmp_path / "usb.vcd", **kwargs)
+
+
+def frames(seed, count):
+    """Small BGR frames with a dark target moving across a bright sky."""
+    rng = np.random.default_rng(seed)
+    shots = []
+    for n in range(count):
+        frame = rng.integers(150, 170, (8, 16, 3), dtype=np.uint8)
+        frame[3:5, 5 + n:8 + n] = 40
+        shots.append(frame)
+    return shots
+
+
+def session(seed, count=3, seq=0):
+    """A configuration packet and ``count`` frame packets, numbered from ``seq``."""
+    return config_packet(CONFIG, seq) + b"".join(
+        frame_packet(frame, seq + 1 + n) for n, frame in enumerate(frames(seed, count)))
+
+
+def bulk_endpoints(enumeration):
+    """``(OUT address, IN address, max packet)`` of the device's bulk pair."""
+    out_ep = next(a for a in enumeration.endpoints if not a & 0x80)
+    in_ep = next(a for a in enumeration.endpoints if a & 0x80)
+    return out_ep, in_ep, enumeration.endpoints[out_ep]
+
+
+def check_session(expected, got):
+    difference = first_difference(expected, got)
+    assert difference is None, f"bulk IN: {difference}"
+
+
+# --- enumeration ---------------------------------------------------------------------------------
+
+def check_against_pyusb(enumeration):
+    """The gateware's descriptors are what pyusb reads from the simulated backend of the pyusb
+    tests (``tests/test_usb.py``), field by field and string by string."""
+    device = usb.core.find(idVendor=VID, idProduct=PID, backend=SimulatedBackend(Device(**BUILD)))
+    served = {(reply.kind, reply.number): reply.data for reply in enumeration.replies}
+    fields = descriptor_fields(served[DEVICE, 0])
+    assert fields == {name: getattr(device, name) for name in fields}
+    configuration = served[CONFIGURATION, 0]
+    seen = [device[0]] + [interface for interface in device[0]]
+    seen += [endpoint for interface in device[0] for endpoint in interface]
+    parts, offset = [], 0
+    while offset < len(configuration):
+        parts.append(configuration[offset:offset + configuration[offset]])
+        offset += configuration[offset]
+    assert sorted(p[1] for p in parts) == sorted(s.bDescriptorType for s in seen)
+    for part in parts:
+        pyusb = next(s for s in seen if s.bDescriptorType == part[1] and descriptor_fields(part)
+                     == {name: getattr(s, name) for name in descriptor_fields(part)})
+        seen.remove(pyusb)
+    languages = served[STRING, 0]
+    assert struct.unpack(f"<{len(languages) // 2 - 1}H", languages[2:]) == \
+        tuple(usb.util.get_langids(device))
+    for number in (device.iManufacturer, device.iProduct, device.iSerialNumber):
+        assert served[STRING, number][2:].decode("utf-16-le") == usb.util.get_string(device, number)
+    assert served[DEVICE_QUALIFIER, 0] == bytes(usb.control.get_descriptor(device, 10,
+                                                                             DEVICE_QUALIFIER, 0))
+
+
+@pytest.mark.parametrize("board", USB_BOARDS)
+def test_enumeration_serves_the_descriptors(board, tmp_path):
+    enumeration = run(board, enumerate_device, tmp_path)
+    assert [reply.request for reply in enumeration.replies] == [
+        "GET_DESCRIPTOR(device, 8 bytes)", "GET_DESCRIPTOR(device, 18 bytes)",
+        "GET_DESCRIPTOR(configuration, 9 bytes)", "GET_DESCRIPTOR(configuration, 32 bytes)",
+        "GET_DESCRIPTOR(string 0, 255 bytes)", "GET_DESCRIPTOR(string 1, 255 bytes)",
+        "GET_DESCRIPTOR(string 2, 255 bytes)", "GET_DESCRIPTOR(string 3, 255 bytes)",
+        "GET_DESCRIPTOR(device qualifier, 10 bytes)"]
+    check_replies(enumeration.replies, descriptors())
+    check_against_pyusb(enumeration)
+    assert enumeration.configuration == 1
+    assert enumeration.endpoints == {0x01: 512, 0x81: 512}
+
+
+def test_a_wrong_descriptor_byte_is_named():
+    # The gateware serves a collection with bDeviceClass changed: the host's check names the
+    # first request that returns it and the byte.
+    collection = descriptors()
+    raw = bytearray(collection.get_descriptor_bytes(DEVICE))
+    raw[4] = 0xEF
+    collection.add_descriptor(bytes(raw), descriptor_type=DEVICE)
+    dut, bus = design("cynthion", collection=collection)
+    enumeration = simulate(dut, bus, enumerate_device)
+    with pytest.raises(DescriptorMismatch, match=r"^GET_DESCRIPTOR\(device, 8 bytes\): byte 4: "
+                                                 r"expected 0x00, got 0xef$"):
+        check_replies(enumeration.replies, descriptors())
+
+
+# --- bulk ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("board", USB_BOARDS)
+def test_bulk_session_gives_the_golden_records(board, tmp_path):
+    data = session(seed=1)
+    assert len(data) > 512 and len(data) % 512          # full packets, the last one short
+    expected = Device(**BUILD).feed(data)
+
+    async def scenario(host):
+        out_ep, in_ep, max_packet = bulk_endpoints(await enumerate_device(host))
+        return await host.exchange(out_ep, data, in_ep, len(expected), max_packet)
+
+    check_session(expected, run(board, scenario, tmp_path))
