@@ -174,6 +174,25 @@ class UsbBridge(wiring.Component):
         return m
 
 
+def _request_handler(collection):
+    """LUNA's standard request handler serving ``collection``, starting over at each SETUP.
+
+    A SETUP ends the control transfer under way (USB 2.0 §8.5.3). LUNA's control endpoint goes
+    back to its SETUP stage, but its standard request handler stayed in the old request's state:
+    a GET_DESCRIPTOR after one cut short in its data stage went out from the old one's position
+    with its data toggle. This one is reset by every SETUP token, before the SETUP's data.
+    """
+    from luna.gateware.usb.request.standard import StandardRequestHandler as Luna
+
+    class StandardRequestHandler(Luna):
+        def elaborate(self, platform):
+            tokenizer = self.interface.tokenizer
+            return ResetInserter({"usb": tokenizer.new_token & tokenizer.is_setup})(
+                super().elaborate(platform))
+
+    return StandardRequestHandler(collection)
+
+
 class UsbDevice(Elaboratable):
     """LUNA's high-speed device carrying a core's byte streams.
 
@@ -208,7 +227,7 @@ class UsbDevice(Elaboratable):
             # is a ULPI PHY's at 60 MHz, as UTMITranslator presents it: high speed, as on a board.
             usb.always_fs = False
             usb.data_clock = 60e6
-        usb.add_standard_control_endpoint(self.collection)
+        usb.add_control_endpoint().add_request_handler(_request_handler(self.collection))
         out_ep = USBStreamOutEndpoint(endpoint_number=EP_OUT & 0x7F, max_packet_size=MAX_PACKET)
         in_ep = USBStreamInEndpoint(endpoint_number=EP_IN & 0x7F, max_packet_size=MAX_PACKET)
         usb.add_endpoint(out_ep)

@@ -205,6 +205,7 @@ class UtmiHost:
         self.now = 0
         self.microframe = 0
         self.next_sof = None            # no SOF before the port is enabled
+        self.attached = False
 
     # PHY --------------------------------------------------------------------------------------
 
@@ -273,7 +274,7 @@ class UtmiHost:
         return max(round(seconds * CLOCK_HZ / self.reset_scale), minimum)
 
     async def attach(self):
-        """VBUS on; wait for the device's pull-up, then reset the port (:meth:`bus_reset`)."""
+        """VBUS on; wait for the device's pull-up and debounce the connection."""
         ctx, bus = self.ctx, self.bus
         for name, value in (("vbus_valid", 1), ("session_valid", 1), ("session_end", 0)):
             ctx.set(getattr(bus, name), value)
@@ -286,7 +287,7 @@ class UtmiHost:
                 raise UsbError("the device never connected its pull-up")
         ctx.set(bus.line_state, J)                          # full-speed idle: the pull-up
         await self._tick(self._cycles(100e-6))              # connect debounce
-        await self.bus_reset()
+        self.attached = True
 
     async def bus_reset(self):
         """Reset the port as a high-speed hub does, ending with the device at high speed.
@@ -622,7 +623,7 @@ class Enumeration:
 
 
 async def enumerate_device(host, address=5):
-    """Attach and enumerate the device as an operating system does.
+    """Enumerate the device as an operating system does (attaching it first if need be).
 
     Port reset, GET_DESCRIPTOR(device) for 8 bytes (its EP0 packet size) at address 0,
     SET_ADDRESS, the device descriptor in full, the configuration descriptor's 9 bytes and then
@@ -638,7 +639,9 @@ async def enumerate_device(host, address=5):
                              kind, number, length, reply))
         return reply
 
-    await host.attach()
+    if not host.attached:
+        await host.attach()
+    await host.bus_reset()
     head = await read(DEVICE, 0, 8)
     if len(head) < 8:
         raise UsbError(f"GET_DESCRIPTOR(device, 8 bytes): {len(head)} bytes came back")

@@ -20,7 +20,8 @@ from lanner.rtl.usb import PID, UTMI, VID, descriptors
 from lanner.sim.fast import first_difference
 from lanner.sim.usb_backend import SimulatedBackend, descriptor_fields
 from lanner.sim.usb_host import (CONFIGURATION, DEVICE, DEVICE_QUALIFIER, STRING,
-                                 DescriptorMismatch, check_replies, enumerate_device, simulate)
+                                 DescriptorMismatch, USBPacketID, check_replies, enumerate_device,
+                                 simulate)
 
 # The top's build for every case here: small frames keep Amaranth's simulator fast. (The one
 # place that names the top's build parameters.)
@@ -139,5 +140,76 @@ def test_bulk_session_gives_the_golden_records(board, tmp_path):
     async def scenario(host):
         out_ep, in_ep, max_packet = bulk_endpoints(await enumerate_device(host))
         return await host.exchange(out_ep, data, in_ep, len(expected), max_packet)
+
+    check_session(expected, run(board, scenario, tmp_path))
+
+
+def packets(data, size):
+    return [data[n:n + size] for n in range(0, len(data), size)]
+
+
+async def first_in_packet(host, in_ep, *, ack=True):
+    """Ask IN ``in_ep`` until it sends data: ``(pid, payload)``."""
+    while True:
+        pid, payload = await host.in_(in_ep & 0x7F, ack=ack)
+        if pid in (USBPacketID.DATA0, USBPacketID.DATA1):
+            return pid, payload
+        assert pid == USBPacketID.NAK, f"IN 0x{in_ep:02x}: {pid}"
+        await host.idle(64)
+
+
+@pytest.mark.parametrize("board", USB_BOARDS)
+def test_toggles_survive_lost_acks_and_clear_halt(board, tmp_path):
+    data = session(seed=2, count=4)
+    expected = Device(**BUILD).feed(data)
+
+    async def scenario(host):
+        out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host))
+        first, *rest = packets(data, size)
+        # The device's ACK of the first OUT packet is lost: the host sends it again, DATA0
+        # again, and the device must acknowledge the repeat and drop it.
+        for _ in range(2):
+            assert await host.out(out_ep, first, 0) == USBPacketID.ACK
+        host.toggles[out_ep] = 1
+        # The host's ACK of the first IN packet is lost: the device sends the same again.
+        pid, payload = await first_in_packet(host, in_ep, ack=False)
+        assert pid == USBPacketID.DATA0
+        assert await host.in_(in_ep & 0x7F) == (pid, payload)
+        host.toggles[in_ep] = 1
+        # Both toggles at DATA1; CLEAR_FEATURE(ENDPOINT_HALT) restarts them at DATA0.
+        await host.clear_halt(out_ep)
+        await host.clear_halt(in_ep)
+        got = payload + await host.exchange(out_ep, b"".join(rest), in_ep,
+                                            len(expected) - len(payload), size)
+        assert host.duplicates == 0
+        return got
+
+    check_session(expected, run(board, scenario, tmp_path))
+
+
+@pytest.mark.parametrize("board", USB_BOARDS)
+def test_corrupted_packets_are_ignored_and_setup_aborts_a_data_stage(board, tmp_path):
+    data = session(seed=3)
+    expected = Device(**BUILD).feed(data)
+    product = descriptors().get_descriptor_bytes(STRING, 2)
+    device = descriptors().get_descriptor_bytes(DEVICE)
+
+    async def scenario(host):
+        out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host))
+        first, *rest = packets(data, size)
+        # A token or a data packet failing its CRC gets no answer, and its data is not taken.
+        for corrupt in ("token", "data"):
+            assert await host.out(out_ep, first, 0, corrupt=corrupt) is None
+            assert await host.setup(bytes(8), corrupt=corrupt) is None
+        assert await host.in_(in_ep & 0x7F, corrupt="token") == (None, b"")
+        assert await host.out(out_ep, first, 0) == USBPacketID.ACK
+        host.toggles[out_ep] = 1
+        # A SETUP in the middle of a data stage starts the new request.
+        assert await host.setup(struct.pack("<BBHHH", 0x80, 6, STRING << 8 | 2, 0x0409, 255)) \
+            == USBPacketID.ACK
+        pid, payload = await host.in_(0)
+        assert (pid, payload) == (USBPacketID.DATA1, product[:64])
+        assert await host.get_descriptor(DEVICE, 0, 18) == device
+        return await host.exchange(out_ep, b"".join(rest), in_ep, len(expected), size)
 
     check_session(expected, run(board, scenario, tmp_path))
