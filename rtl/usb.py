@@ -21,6 +21,7 @@ from importlib.metadata import version
 
 from amaranth.hdl import *
 from amaranth.lib import fifo, stream, wiring
+from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 from usb_protocol.emitters import DeviceDescriptorCollection
 from usb_protocol.types import USBTransferType
@@ -143,6 +144,10 @@ class UsbBridge(wiring.Component):
         The core's bytes, in the ``usb`` domain.
     idle : ``Out(1)``
         Nothing is waiting in ``tx`` (``usb`` domain).
+    restart : ``In(1)``
+        A strobe, from a register in ``usb``: every byte in flight is dropped and the core starts
+        over as from power-on. Until that is done (a handshake across the clocks, a few cycles
+        and the time to drain what ``rx`` held) ``rx`` takes nothing and ``tx`` gives nothing.
     """
 
     def __init__(self, core, *, rx_depth=RX_DEPTH, tx_depth=TX_DEPTH, domain="sync"):
@@ -154,23 +159,57 @@ class UsbBridge(wiring.Component):
         self._tx_depth = tx_depth
         self._domain = domain
         super().__init__({"rx": In(stream.Signature(8)), "tx": Out(stream.Signature(8)),
-                          "idle": Out(1)})
+                          "idle": Out(1), "restart": In(1)})
 
     def elaborate(self, platform):
         m = Module()
+        core_domain = self._domain
         m.submodules.rx_fifo = rx = fifo.AsyncFIFO(width=8, depth=self._rx_depth,
-                                                   w_domain="usb", r_domain=self._domain)
+                                                   w_domain="usb", r_domain=core_domain)
         m.submodules.tx_fifo = tx = fifo.AsyncFIFO(width=8, depth=self._tx_depth,
-                                                   w_domain=self._domain, r_domain="usb")
+                                                   w_domain=core_domain, r_domain="usb")
+
+        # A restart: usb stops writing rx and drains tx, and asks the core's side, which holds
+        # the core in reset and drains rx; once rx is empty (looked at three cycles after the
+        # request arrived: the last write's pointer and the request cross separately) it says
+        # so, and when usb has withdrawn the request and seen the answer go, bytes flow again.
+        # (An AsyncFIFO empties only by a reset of its write domain, and usb's is LUNA's.)
+        restarting = Signal()           # usb: the core's side is asked to drop its bytes
+        dropped = Signal()              # core: rx is empty and the core held in reset
+        core_restart = Signal()
+        usb_dropped = Signal()
+        settle = Signal(2)
+        m.submodules.restart_cdc = FFSynchronizer(restarting, core_restart, o_domain=core_domain)
+        m.submodules.dropped_cdc = FFSynchronizer(dropped, usb_dropped, o_domain="usb")
+        with m.If(self.restart):
+            m.d.usb += restarting.eq(1)
+        with m.Elif(usb_dropped):
+            m.d.usb += restarting.eq(0)
+        flowing = Signal()
+        m.d.comb += flowing.eq(~restarting & ~usb_dropped)
+        m.d[core_domain] += [
+            settle.eq(Mux(core_restart, settle + (settle != 3), 0)),
+            dropped.eq(core_restart & (settle == 3) & ~rx.r_rdy),
+        ]
+
         # Block RAM outputs are slow: a register between the FIFO and the core (timing).
-        m.submodules.rx_reg = rx_reg = DomainRenamer(self._domain)(Register(8))
-        m.submodules.core = core = self._core
-        wiring.connect(m, wiring.flipped(self.rx), rx.w_stream)
-        wiring.connect(m, rx.r_stream, rx_reg.i)
+        m.submodules.rx_reg = rx_reg = ResetInserter({core_domain: core_restart})(
+            DomainRenamer(core_domain)(Register(8)))
+        m.submodules.core = core = ResetInserter({core_domain: core_restart})(self._core)
+        m.d.comb += [
+            rx.w_data.eq(self.rx.payload),
+            rx.w_en.eq(self.rx.valid & flowing),
+            self.rx.ready.eq(rx.w_rdy & flowing),
+            rx_reg.i.payload.eq(rx.r_data),
+            rx_reg.i.valid.eq(rx.r_rdy & ~core_restart),
+            rx.r_en.eq(rx_reg.i.ready | core_restart),
+            self.tx.payload.eq(tx.r_data),
+            self.tx.valid.eq(tx.r_rdy & flowing),
+            tx.r_en.eq(self.tx.ready | ~flowing),
+            self.idle.eq(~tx.r_rdy),
+        ]
         wiring.connect(m, rx_reg.o, core.i)
         wiring.connect(m, core.o, tx.w_stream)
-        wiring.connect(m, tx.r_stream, wiring.flipped(self.tx))
-        m.d.comb += self.idle.eq(~tx.r_rdy)
         return m
 
 
@@ -227,15 +266,23 @@ class UsbDevice(Elaboratable):
             # is a ULPI PHY's at 60 MHz, as UTMITranslator presents it: high speed, as on a board.
             usb.always_fs = False
             usb.data_clock = 60e6
-        usb.add_control_endpoint().add_request_handler(_request_handler(self.collection))
+        control_ep = usb.add_control_endpoint()
+        control_ep.add_request_handler(_request_handler(self.collection))
+        # A bus reset or SET_CONFIGURATION (which libusb sends whenever a program opens the
+        # device) sets the bulk endpoints' toggles back to DATA0 (USB 2.0 §9.1.1.5), which
+        # LUNA's stream endpoints do not do themselves, and starts the data path over: the
+        # host left whatever was in flight (a frame cut short, records unread) behind.
+        restart = Signal()
+        m.d.usb += restart.eq(usb.reset_detected | control_ep.interface.config_changed)
         out_ep = USBStreamOutEndpoint(endpoint_number=EP_OUT & 0x7F, max_packet_size=MAX_PACKET)
         in_ep = USBStreamInEndpoint(endpoint_number=EP_IN & 0x7F, max_packet_size=MAX_PACKET)
-        usb.add_endpoint(out_ep)
-        usb.add_endpoint(in_ep)
+        usb.add_endpoint(ResetInserter({"usb": restart})(out_ep))
+        usb.add_endpoint(ResetInserter({"usb": restart})(in_ep))
         m.submodules.bridge = bridge = self.bridge
         m.d.comb += from_luna(out_ep.stream, bridge.rx)
         m.d.comb += to_luna(bridge.tx, in_ep.stream)
         m.d.comb += [
+            bridge.restart.eq(restart),
             in_ep.flush.eq(bridge.idle),
             usb.connect.eq(1),
         ]

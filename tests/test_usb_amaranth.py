@@ -50,3 +50,36 @@ def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
     sim.add_testbench(host_in)
     sim.run()
     assert bytes(got) == expected
+
+
+@pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(3, 60, 47), (4, 60, 240)])
+def test_bridge_restart_drops_what_is_in_flight(seed, usb_mhz, sync_mhz):
+    # Half a session in flight (a frame cut short in rx, a record stuck in tx), then a restart:
+    # the next session's records are those of a device fresh from power-on.
+    abandoned, data = stream_bytes(seed)[:200], stream_bytes(seed + 10)
+    expected = Device(**BUILD).feed(data)
+    dut = UsbBridge(Top(**BUILD), rx_depth=64, tx_depth=16)
+    rng = random.Random(seed)
+    restarted, got = [], []
+
+    async def host_out(ctx):
+        await send(ctx, dut.rx, 8, list(abandoned), rng, 0.3, domain="usb")
+        await ctx.tick("usb").repeat(2000)
+        ctx.set(dut.restart, 1)
+        await ctx.tick("usb")
+        ctx.set(dut.restart, 0)
+        restarted.append(True)
+        await send(ctx, dut.rx, 8, list(data), rng, 0.3, domain="usb")
+
+    async def host_in(ctx):
+        await ctx.tick("usb").until(dut.restart)
+        got.extend(await receive(ctx, dut.tx, 8, len(expected), random.Random(seed + 1), 0.3,
+                                 idle_limit=20_000, domain="usb"))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6 / usb_mhz, domain="usb")
+    sim.add_clock(1e-6 / sync_mhz, domain="sync")
+    sim.add_testbench(host_out, background=True)
+    sim.add_testbench(host_in)
+    sim.run()
+    assert restarted and bytes(got) == expected

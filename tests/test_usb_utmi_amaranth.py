@@ -213,3 +213,27 @@ def test_corrupted_packets_are_ignored_and_setup_aborts_a_data_stage(board, tmp_
         return await host.exchange(out_ep, b"".join(rest), in_ep, len(expected), size)
 
     check_session(expected, run(board, scenario, tmp_path))
+
+
+@pytest.mark.parametrize("board", USB_BOARDS)
+@pytest.mark.parametrize("how", ["set_configuration", "bus_reset"])
+def test_a_new_session_after_an_abandoned_one(board, how, tmp_path):
+    # A host abandons a session halfway (a killed `lanner run`, a reset port), with both toggles
+    # at DATA1, records unread and a frame cut short. The next session, after SET_CONFIGURATION
+    # (libusb sets it when a program opens the device) or a bus reset and a new enumeration, gets
+    # the records of a device fresh from power-on.
+    abandoned = session(seed=4, count=2)
+    data = session(seed=5, count=2, seq=7)
+    expected = Device(**BUILD).feed(data)
+
+    async def scenario(host):
+        enumeration = await enumerate_device(host)
+        out_ep, in_ep, size = bulk_endpoints(enumeration)
+        assert await host.exchange(out_ep, abandoned[:size], in_ep, 1, size)
+        if how == "bus_reset":
+            await enumerate_device(host)
+        else:
+            await host.set_configuration(enumeration.configuration, enumeration.endpoints)
+        return await host.exchange(out_ep, data, in_ep, len(expected), size)
+
+    check_session(expected, run(board, scenario, tmp_path))
