@@ -97,8 +97,12 @@ class _UsbBoard(Elaboratable):
         # LUNA's PLL: usb and sync at 60 MHz from the board's oscillator (docs/hardware.md).
         m.submodules.clocks = platform.clock_domain_generator(
             clock_frequencies={"fast": 240, "sync": 60, "usb": 60})
+        # The top on sync's clock in a domain of its own: the USB device drives its reset.
+        m.domains.core = ClockDomain("core")
+        m.d.comb += ClockSignal("core").eq(ClockSignal("sync"))
         bus = platform.request(platform.default_usb_connection)
-        m.submodules.device = self._target.usb_device(bus, Top(**self._target.build))
+        m.submodules.device = self._target.usb_device(bus, Top(**self._target.build),
+                                                      domain="core")
         return m
 
 

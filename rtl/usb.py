@@ -21,7 +21,7 @@ from importlib.metadata import version
 
 from amaranth.hdl import *
 from amaranth.lib import fifo, stream, wiring
-from amaranth.lib.cdc import FFSynchronizer
+from amaranth.lib.cdc import FFSynchronizer, ResetSynchronizer
 from amaranth.lib.wiring import In, Out
 from usb_protocol.emitters import DeviceDescriptorCollection
 from usb_protocol.types import USBTransferType
@@ -134,7 +134,8 @@ class UsbBridge(wiring.Component):
     tx_depth : int
         Bytes buffered from the core (a power of 2).
     domain : str
-        The core's clock domain.
+        The core's clock domain. The bridge drives its reset (``usb``'s reset, and a restart):
+        a domain of the core's own, clocked as the core's clock.
 
     Members
     -------
@@ -147,7 +148,7 @@ class UsbBridge(wiring.Component):
     restart : ``In(1)``
         A strobe, from a register in ``usb``: every byte in flight is dropped and the core starts
         over as from power-on. Until that is done (a handshake across the clocks, a few cycles
-        and the time to drain what ``rx`` held) ``rx`` takes nothing and ``tx`` gives nothing.
+        and the time to drain what ``rx`` held) ``rx`` takes nothing.
     """
 
     def __init__(self, core, *, rx_depth=RX_DEPTH, tx_depth=TX_DEPTH, domain="sync"):
@@ -169,17 +170,20 @@ class UsbBridge(wiring.Component):
         m.submodules.tx_fifo = tx = fifo.AsyncFIFO(width=8, depth=self._tx_depth,
                                                    w_domain=core_domain, r_domain="usb")
 
-        # A restart: usb stops writing rx and drains tx, and asks the core's side, which holds
-        # the core in reset and drains rx; once rx is empty (looked at three cycles after the
-        # request arrived: the last write's pointer and the request cross separately) it says
-        # so, and when usb has withdrawn the request and seen the answer go, bytes flow again.
-        # (An AsyncFIFO empties only by a reset of its write domain, and usb's is LUNA's.)
-        restarting = Signal()           # usb: the core's side is asked to drop its bytes
-        dropped = Signal()              # core: rx is empty and the core held in reset
+        # The core's domain is reset with usb's and by a restart (asserted at once, released on
+        # its own clock): tx, whose write domain it is, empties with it, and rx, whose write
+        # domain is usb's, drains into the register held in reset. A restart also stops usb
+        # writing rx and asks the core's side (through two more stages than the FIFO's pointers
+        # take, so the last write's pointer is there first) whether rx is empty; once it says
+        # so, and usb has withdrawn the request and seen the answer go, bytes flow again.
+        restarting = Signal()           # usb: the core is held in reset, rx drained
         core_restart = Signal()
+        dropped = Signal(reset_less=True)       # core, through its reset: rx is empty
         usb_dropped = Signal()
-        settle = Signal(2)
-        m.submodules.restart_cdc = FFSynchronizer(restarting, core_restart, o_domain=core_domain)
+        m.submodules.core_reset = ResetSynchronizer(restarting | ResetSignal("usb"),
+                                                    domain=core_domain)
+        m.submodules.restart_cdc = FFSynchronizer(restarting, core_restart, o_domain=core_domain,
+                                                  stages=4)
         m.submodules.dropped_cdc = FFSynchronizer(dropped, usb_dropped, o_domain="usb")
         with m.If(self.restart):
             m.d.usb += restarting.eq(1)
@@ -187,29 +191,21 @@ class UsbBridge(wiring.Component):
             m.d.usb += restarting.eq(0)
         flowing = Signal()
         m.d.comb += flowing.eq(~restarting & ~usb_dropped)
-        m.d[core_domain] += [
-            settle.eq(Mux(core_restart, settle + (settle != 3), 0)),
-            dropped.eq(core_restart & (settle == 3) & ~rx.r_rdy),
-        ]
+        m.d[core_domain] += dropped.eq(core_restart & ~rx.r_rdy)
 
         # Block RAM outputs are slow: a register between the FIFO and the core (timing).
-        m.submodules.rx_reg = rx_reg = ResetInserter({core_domain: core_restart})(
-            DomainRenamer(core_domain)(Register(8)))
-        m.submodules.core = core = ResetInserter({core_domain: core_restart})(self._core)
+        m.submodules.rx_reg = rx_reg = DomainRenamer(core_domain)(Register(8))
+        m.submodules.core = core = DomainRenamer(core_domain)(self._core)
         m.d.comb += [
             rx.w_data.eq(self.rx.payload),
             rx.w_en.eq(self.rx.valid & flowing),
             self.rx.ready.eq(rx.w_rdy & flowing),
-            rx_reg.i.payload.eq(rx.r_data),
-            rx_reg.i.valid.eq(rx.r_rdy & ~core_restart),
-            rx.r_en.eq(rx_reg.i.ready | core_restart),
-            self.tx.payload.eq(tx.r_data),
-            self.tx.valid.eq(tx.r_rdy & flowing),
-            tx.r_en.eq(self.tx.ready | ~flowing),
             self.idle.eq(~tx.r_rdy),
         ]
+        wiring.connect(m, rx.r_stream, rx_reg.i)
         wiring.connect(m, rx_reg.o, core.i)
         wiring.connect(m, core.o, tx.w_stream)
+        wiring.connect(m, tx.r_stream, wiring.flipped(self.tx))
         return m
 
 
