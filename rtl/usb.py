@@ -268,18 +268,43 @@ class UsbDevice(Elaboratable):
         # device) sets the bulk endpoints' toggles back to DATA0 (USB 2.0 §9.1.1.5), which
         # LUNA's stream endpoints do not do themselves, and starts the data path over: the
         # host left whatever was in flight (a frame cut short, records unread) behind.
-        restart = Signal()
-        m.d.usb += restart.eq(usb.reset_detected | control_ep.interface.config_changed)
+        # The OUT endpoint is reset; the IN endpoint discards what it holds, and a cycle later
+        # (not while it discards: LUNA's own order) has its halt cleared, which is cheaper.
+        restart, restarted = Signal(), Signal()
+        m.d.usb += [restart.eq(usb.reset_detected | control_ep.interface.config_changed),
+                    restarted.eq(restart)]
         out_ep = USBStreamOutEndpoint(endpoint_number=EP_OUT & 0x7F, max_packet_size=MAX_PACKET)
         in_ep = USBStreamInEndpoint(endpoint_number=EP_IN & 0x7F, max_packet_size=MAX_PACKET)
         usb.add_endpoint(ResetInserter({"usb": restart})(out_ep))
-        usb.add_endpoint(ResetInserter({"usb": restart})(in_ep))
+        usb.add_endpoint(in_ep)
+        usb.add_endpoint(_HaltClearing(EP_IN, restarted))
         m.submodules.bridge = bridge = self.bridge
         m.d.comb += from_luna(out_ep.stream, bridge.rx)
         m.d.comb += to_luna(bridge.tx, in_ep.stream)
         m.d.comb += [
             bridge.restart.eq(restart),
+            in_ep.discard.eq(restart),
             in_ep.flush.eq(bridge.idle),
             usb.connect.eq(1),
         ]
+        return m
+
+
+class _HaltClearing(Elaboratable):
+    """An endpoint of LUNA's device that does one thing: clear the halt of ``address`` while
+    ``strobe`` is high, as CLEAR_FEATURE(ENDPOINT_HALT) does, which puts its toggle back to
+    DATA0. LUNA's endpoint multiplexer joins every endpoint's halt clearing by OR."""
+
+    def __init__(self, address, strobe):
+        from luna.usb2 import EndpointInterface
+
+        self.interface = EndpointInterface()
+        self._address, self._strobe = address, strobe
+
+    def elaborate(self, platform):
+        m = Module()
+        halt = self.interface.clear_endpoint_halt_out
+        m.d.comb += [halt.enable.eq(self._strobe),
+                     halt.direction.eq(self._strobe & (self._address >> 7)),
+                     halt.number.eq(Mux(self._strobe, self._address & 0x7F, 0))]
         return m
