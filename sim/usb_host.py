@@ -15,14 +15,15 @@ same way. Layered as a host controller is:
 * **Transactions**: SETUP, OUT, PING and IN with the high-speed turnaround timeout (736 bit
   times), each returning what came back, so tests can lose a handshake or corrupt a packet.
 * **Transfers**: control transfers (SETUP, data stage, status stage), bulk OUT with the PING
-  protocol after a NAK, bulk IN ending at a short packet, three strikes on errors, data toggles
-  tracked per endpoint (a packet with the wrong toggle is acknowledged and dropped, a duplicate).
+  protocol after a NAK, bulk IN, both in turn as a host with a read always queued schedules
+  them (:meth:`UtmiHost.exchange`), three strikes on errors, data toggles tracked per endpoint
+  (a packet with the wrong toggle is acknowledged and dropped: a repeat).
 * **Enumeration** (:func:`enumerate_device`): what an operating system does with a new device,
   every descriptor reply kept for :func:`check_replies`.
 
-:func:`simulate` runs a scenario against a device with both clocks at 60 MHz (``usb`` and the
-core's ``sync``, as on the Cynthion) and can shorten LUNA's millisecond reset timers (see
-:data:`RESET_SCALE`) so the default tests stay short.
+:func:`simulate` runs a scenario against a device, ``usb`` and the core's ``sync`` at 60 MHz as
+on the Cynthion, with LUNA's millisecond reset timers shortened (:data:`RESET_SCALE`) so the
+default tests stay short.
 """
 
 import random
@@ -41,9 +42,10 @@ with warnings.catch_warnings():
     from luna.gateware.usb.usb2 import USBPacketID
     from luna.gateware.usb.usb2.reset import USBResetSequencer
 
-__all__ = ["USBPacketID", "UsbError", "Stall", "DescriptorMismatch", "Reply", "Enumeration",
-           "token", "sof", "data", "handshake", "parse", "UtmiHost", "enumerate_device",
-           "check_replies", "RESET_SCALE", "simulate"]
+__all__ = ["USBPacketID", "DEVICE", "CONFIGURATION", "STRING", "DEVICE_QUALIFIER", "UsbError",
+           "Stall", "DescriptorMismatch", "Reply", "Enumeration", "token", "sof", "data",
+           "handshake", "parse", "UtmiHost", "enumerate_device", "check_replies", "RESET_SCALE",
+           "simulate"]
 
 CLOCK_HZ = 60_000_000
 MICROFRAME = 7_500          # cycles in 125 µs
@@ -187,6 +189,8 @@ class UtmiHost:
         Bulk IN packets dropped for their toggle (repeats of a packet whose ACK was lost).
     now : int
         Cycles since the host started.
+    attached : bool
+        VBUS is on and the device's pull-up was seen (:meth:`attach`).
     """
 
     def __init__(self, ctx, bus, *, seed=0, gap=0.05, reset_scale=RESET_SCALE, patience=200_000,
@@ -622,14 +626,15 @@ class Enumeration:
     endpoints: dict
 
 
-async def enumerate_device(host, address=5):
+async def enumerate_device(host, address=5, expect=None):
     """Enumerate the device as an operating system does (attaching it first if need be).
 
     Port reset, GET_DESCRIPTOR(device) for 8 bytes (its EP0 packet size) at address 0,
     SET_ADDRESS, the device descriptor in full, the configuration descriptor's 9 bytes and then
     its wTotalLength, string 0 (language IDs) and the strings the device descriptor names (255
     bytes each, as Linux asks), the device qualifier and SET_CONFIGURATION. The requests follow
-    what the device returns, as a host's do.
+    what the device returns, as a host's do. With ``expect`` (a descriptor collection) each
+    reply is checked as it comes (:func:`check_replies`): the first wrong one stops it.
     """
     replies = []
 
@@ -637,6 +642,8 @@ async def enumerate_device(host, address=5):
         reply = await host.get_descriptor(kind, number, length, language)
         replies.append(Reply(_request_name(GET_DESCRIPTOR, kind << 8 | number, language, length),
                              kind, number, length, reply))
+        if expect is not None:
+            check_replies(replies[-1:], expect)
         return reply
 
     if not host.attached:
@@ -705,9 +712,9 @@ def simulate(design, bus, scenario, *, reset_scale=RESET_SCALE, seed=0, gap=0.05
     """Run ``scenario(host)`` (a coroutine function taking a :class:`UtmiHost`) against
     ``design``, whose USB device is on ``bus``; return what it returns.
 
-    ``usb`` and ``sync`` both run at 60 MHz. With ``waveform`` (a path), a failure
-    (:class:`AssertionError`, which :class:`UsbError` is) runs the scenario again recording a
-    waveform there, and the error names it.
+    ``usb`` and the core's ``sync`` both run at 60 MHz, as on the Cynthion. With ``waveform`` (a
+    path), a failure (:class:`AssertionError`, which :class:`UsbError` is) runs the scenario
+    again recording a waveform there, and the error names it.
     """
     def run(vcd):
         with warnings.catch_warnings(), _reset_timers(reset_scale):

@@ -20,8 +20,8 @@ from lanner.rtl.usb import PID, UTMI, VID, descriptors
 from lanner.sim.fast import first_difference
 from lanner.sim.usb_backend import SimulatedBackend, descriptor_fields
 from lanner.sim.usb_host import (CONFIGURATION, DEVICE, DEVICE_QUALIFIER, STRING,
-                                 DescriptorMismatch, USBPacketID, check_replies, enumerate_device,
-                                 simulate)
+                                 DescriptorMismatch, UsbError, USBPacketID, data, enumerate_device,
+                                 parse, simulate, token)
 
 # The top's build for every case here: small frames keep Amaranth's simulator fast. (The one
 # place that names the top's build parameters.)
@@ -70,27 +70,58 @@ def check_session(expected, got):
     assert difference is None, f"bulk IN: {difference}"
 
 
+# --- packets -------------------------------------------------------------------------------------
+
+def crc(bits, width, poly, value):
+    """A reflected CRC over ``bits`` (least significant first), bit by bit: the oracle."""
+    for bit in bits:
+        value = (value >> 1) ^ (poly if (value ^ bit) & 1 else 0)
+    return value ^ ((1 << width) - 1)
+
+
+@pytest.mark.parametrize("pid, address, endpoint", [
+    (USBPacketID.SETUP, 0, 0), (USBPacketID.IN, 5, 1), (USBPacketID.OUT, 127, 15),
+    (USBPacketID.PING, 5, 1)])
+def test_token_crc5(pid, address, endpoint):
+    packet = token(pid, address, endpoint)
+    field = address | endpoint << 7
+    assert packet[0] == pid | (pid ^ 0xF) << 4
+    assert int.from_bytes(packet[1:], "little") == \
+        field | crc([field >> n & 1 for n in range(11)], 5, 0x14, 0x1F) << 11
+    assert token(USBPacketID.SETUP, 0, 0) == bytes([0x2D, 0x00, 0x10])     # as on the wire
+
+
+@pytest.mark.parametrize("payload", [b"", b"123456789", bytes(range(256)) * 2])
+def test_data_crc16_and_parse(payload):
+    packet = data(USBPacketID.DATA1, payload)
+    bits = [byte >> n & 1 for byte in payload for n in range(8)]
+    assert packet == bytes([0x4B]) + payload + crc(bits, 16, 0xA001, 0xFFFF).to_bytes(2, "little")
+    assert parse(packet, "test") == (USBPacketID.DATA1, payload)
+    with pytest.raises(UsbError, match="test: DATA1 packet of .* fails its CRC16"):
+        parse(packet[:-1] + bytes([packet[-1] ^ 1]), "test")
+    assert data(USBPacketID.DATA0, b"123456789")[-2:] == bytes([0xC8, 0xB4])   # CRC-16/USB check
+
+
 # --- enumeration ---------------------------------------------------------------------------------
 
 def check_against_pyusb(enumeration):
     """The gateware's descriptors are what pyusb reads from the simulated backend of the pyusb
     tests (``tests/test_usb.py``), field by field and string by string."""
     device = usb.core.find(idVendor=VID, idProduct=PID, backend=SimulatedBackend(Device(**BUILD)))
-    served = {(reply.kind, reply.number): reply.data for reply in enumeration.replies}
-    fields = descriptor_fields(served[DEVICE, 0])
-    assert fields == {name: getattr(device, name) for name in fields}
-    configuration = served[CONFIGURATION, 0]
-    seen = [device[0]] + [interface for interface in device[0]]
-    seen += [endpoint for interface in device[0] for endpoint in interface]
-    parts, offset = [], 0
+    served = {(reply.kind, reply.number): reply.data for reply in enumeration.replies}  # the last
+    parts = [served[DEVICE, 0]]
+    configuration, offset = served[CONFIGURATION, 0], 0
     while offset < len(configuration):
         parts.append(configuration[offset:offset + configuration[offset]])
         offset += configuration[offset]
-    assert sorted(p[1] for p in parts) == sorted(s.bDescriptorType for s in seen)
-    for part in parts:
-        pyusb = next(s for s in seen if s.bDescriptorType == part[1] and descriptor_fields(part)
-                     == {name: getattr(s, name) for name in descriptor_fields(part)})
-        seen.remove(pyusb)
+    # pyusb's objects in the order their descriptors come in the configuration.
+    seen = [device, device[0]]
+    for interface in device[0]:
+        seen += [interface, *interface]
+    assert len(parts) == len(seen)
+    for part, pyusb in zip(parts, seen):
+        fields = descriptor_fields(part)
+        assert fields == {name: getattr(pyusb, name) for name in fields}
     languages = served[STRING, 0]
     assert struct.unpack(f"<{len(languages) // 2 - 1}H", languages[2:]) == \
         tuple(usb.util.get_langids(device))
@@ -102,14 +133,13 @@ def check_against_pyusb(enumeration):
 
 @pytest.mark.parametrize("board", USB_BOARDS)
 def test_enumeration_serves_the_descriptors(board, tmp_path):
-    enumeration = run(board, enumerate_device, tmp_path)
+    enumeration = run(board, lambda host: enumerate_device(host, expect=descriptors()), tmp_path)
     assert [reply.request for reply in enumeration.replies] == [
         "GET_DESCRIPTOR(device, 8 bytes)", "GET_DESCRIPTOR(device, 18 bytes)",
         "GET_DESCRIPTOR(configuration, 9 bytes)", "GET_DESCRIPTOR(configuration, 32 bytes)",
         "GET_DESCRIPTOR(string 0, 255 bytes)", "GET_DESCRIPTOR(string 1, 255 bytes)",
         "GET_DESCRIPTOR(string 2, 255 bytes)", "GET_DESCRIPTOR(string 3, 255 bytes)",
         "GET_DESCRIPTOR(device qualifier, 10 bytes)"]
-    check_replies(enumeration.replies, descriptors())
     check_against_pyusb(enumeration)
     assert enumeration.configuration == 1
     assert enumeration.endpoints == {0x01: 512, 0x81: 512}
@@ -123,10 +153,9 @@ def test_a_wrong_descriptor_byte_is_named():
     raw[4] = 0xEF
     collection.add_descriptor(bytes(raw), descriptor_type=DEVICE)
     dut, bus = design("cynthion", collection=collection)
-    enumeration = simulate(dut, bus, enumerate_device)
     with pytest.raises(DescriptorMismatch, match=r"^GET_DESCRIPTOR\(device, 8 bytes\): byte 4: "
                                                  r"expected 0x00, got 0xef$"):
-        check_replies(enumeration.replies, descriptors())
+        simulate(dut, bus, lambda host: enumerate_device(host, expect=descriptors()))
 
 
 # --- bulk ----------------------------------------------------------------------------------------
