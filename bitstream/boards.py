@@ -73,10 +73,11 @@ class Target:
     def usb_device(self, bus, core, **kwargs):
         """The board's USB device carrying ``core`` on ``bus``: its ULPI PHY in the board's
         design, the UTMI side of one in simulation (``lanner.sim.usb_host``). ``kwargs`` go to
-        :class:`~lanner.rtl.usb.UsbDevice` too (a test's descriptor collection)."""
+        :class:`~lanner.rtl.usb.UsbDevice` over the board's own (a test's descriptor collection,
+        a smaller buffer)."""
         if self.usb is None:
             raise ValueError(f"board {self.name!r} has no USB device")
-        return UsbDevice(bus, core, **self.usb, **kwargs)
+        return UsbDevice(bus, core, **{**self.usb, **kwargs})
 
     @property
     def device(self):

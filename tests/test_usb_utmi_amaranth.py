@@ -266,3 +266,51 @@ def test_a_new_session_after_an_abandoned_one(board, how, tmp_path):
         return await host.exchange(out_ep, data, in_ep, len(expected), size)
 
     check_session(expected, run(board, scenario, tmp_path))
+
+
+@pytest.mark.parametrize("board, rx_depth", [(board, 1024) for board in USB_BOARDS] + [
+    pytest.param(board, None, marks=pytest.mark.slow) for board in USB_BOARDS])
+def test_a_full_out_buffer_naks_until_the_host_reads(board, rx_depth, tmp_path):
+    # The host writes and does not read: the records back up into the IN endpoint, the top
+    # stops taking bytes, the OUT buffers fill and the endpoint NAKs; the host PINGs, then reads,
+    # and every packet arrives once, in order (the board's own 16 KB buffer with -m slow).
+    depth = rx_depth or TARGETS[board].usb["rx_depth"]
+    frame_bytes = len(frame_packet(frames(0, 1)[0], 0))
+    data = session(seed=6, count=(depth + 2 * 512 + 1500) // frame_bytes + 3)
+    expected = Device(**BUILD).feed(data)
+
+    async def scenario(host):
+        out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host))
+        waiting = packets(data, size)
+        while await host.send_packet(out_ep, waiting[0]):
+            waiting.pop(0)
+            assert waiting, "the device took the whole session without a NAK"
+        for _ in range(3):
+            await host.idle(1000)
+            assert not await host.send_packet(out_ep, waiting[0])       # PING: still full
+        got = await host.exchange(out_ep, b"".join(waiting), in_ep, len(expected), size)
+        assert host.out_naks >= 4 and host.duplicates == 0
+        return got
+
+    kwargs = {} if rx_depth is None else {"rx_depth": rx_depth}
+    dut, bus = design(board, **kwargs)
+    check_session(expected, simulate(dut, bus, scenario, waveform=tmp_path / "usb.vcd"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("board", USB_BOARDS)
+def test_at_luna_s_own_reset_timing(board, tmp_path):
+    # LUNA's reset timers at full length (a 2 ms chirp, 3 ms of idle before a high-speed reset
+    # is seen) and the hub's 40 µs chirps: enumeration, a session, a bus reset and another.
+    first, second = session(seed=7), session(seed=8, seq=4)
+    expected = Device(**BUILD).feed(first), Device(**BUILD).feed(second)
+
+    async def scenario(host):
+        out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host, expect=descriptors()))
+        got = [await host.exchange(out_ep, first, in_ep, len(expected[0]), size)]
+        await enumerate_device(host)
+        got.append(await host.exchange(out_ep, second, in_ep, len(expected[1]), size))
+        return got
+
+    for want, got in zip(expected, run(board, scenario, tmp_path, reset_scale=1)):
+        check_session(want, got)
