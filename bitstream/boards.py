@@ -1,10 +1,16 @@
-"""Board targets: which platform, which gateware on it, at which sizes, within which budget.
+"""Board targets: which platform, which gateware on it, at which build, within which budget.
 
-``cynthion`` is the product (DESIGN §8): Cynthion r1.4's LFE5U-12F, the top behind LUNA's
-high-speed device on the AUX port's ULPI PHY, sized to fit the 12F's data sheet although
-nextpnr models it on a 25F die. ``ulx3s-85f`` is for comparison: the pipeline at the sizes of
-the fast model (frames 2304 wide, windows to 15, ROI 128) on ULX3S's LFE5U-85F, which has no
-high-speed PHY; its byte streams go over the board's FTDI serial port at 1 Mbaud.
+``cynthion`` is the product (``docs/hardware.md``): Cynthion r1.4's LFE5U-12F, the top behind
+LUNA's high-speed device on the AUX port's ULPI PHY, its build cut to fit the 12F's data sheet
+although nextpnr models it on a 25F die. ``ulx3s-85f`` is for comparison: the pipeline at full
+width (frames 2304 wide, windows to 15, ROI 128) on ULX3S's LFE5U-85F, which has no high-speed
+PHY; its byte streams go over the board's FTDI serial port at 1 Mbaud. It runs the default build
+(:data:`~lanner.golden.build.DEFAULT_BUILD`), as the golden and sim backends do when no board is
+named.
+
+A board is one :class:`Target` with one :class:`~lanner.golden.build.Build`: the host runs that
+build in the golden model and the fast model (``lanner run --board``), and the device reports it
+(INFO).
 """
 
 from collections.abc import Callable
@@ -12,7 +18,8 @@ from dataclasses import dataclass, field
 
 from amaranth.hdl import *
 
-from ..rtl.usb import RX_DEPTH, TX_DEPTH, UsbDevice
+from ..golden.build import DEFAULT_BUILD, Build
+from ..golden.system import Config
 
 __all__ = ["Target", "TARGETS", "target"]
 
@@ -37,8 +44,8 @@ class Target:
         ``--board`` value.
     board : str
         The board, as reports name it.
-    build : dict
-        The top's build parameters (:class:`lanner.rtl.top.Top`).
+    build : Build
+        What the bitstream fixes: sizes and the default configuration.
     budget : dict or None
         Data-sheet resources the design must stay within (``lut4``, ``ff``, ``ebr``,
         ``mult18``); None: whatever the device holds.
@@ -50,12 +57,12 @@ class Target:
         Amaranth build overrides of the board's toolchain (``synth_opts``,
         ``script_after_read``, ...), on top of those the flow sets itself.
     usb : dict or None
-        Keyword arguments of the board's :class:`lanner.rtl.usb.UsbDevice` (its FIFO depths);
-        None: the board has no USB device.
+        Keyword arguments of the board's :class:`lanner.rtl.usb.UsbDevice` (its FIFO depths;
+        ``{}``: the device's defaults); None: the board has no USB device.
     """
     name: str
     board: str
-    build: dict
+    build: Build
     budget: dict | None
     make_platform: Callable = field(repr=False)
     make_design: Callable = field(repr=False)
@@ -67,7 +74,7 @@ class Target:
         return self.make_platform()
 
     def design(self):
-        """The board's top-level elaboratable."""
+        """The board's top-level elaboratable, of its build (and USB device)."""
         return self.make_design(self)
 
     def usb_device(self, bus, core, **kwargs):
@@ -75,6 +82,8 @@ class Target:
         design, the UTMI side of one in simulation (``lanner.sim.usb_host``). ``kwargs`` go to
         :class:`~lanner.rtl.usb.UsbDevice` over the board's own (a test's descriptor collection,
         a smaller buffer)."""
+        from ..rtl.usb import UsbDevice
+
         if self.usb is None:
             raise ValueError(f"board {self.name!r} has no USB device")
         return UsbDevice(bus, core, **{**self.usb, **kwargs})
@@ -102,7 +111,7 @@ class _UsbBoard(Elaboratable):
         m.domains.core = ClockDomain("core")
         m.d.comb += ClockSignal("core").eq(ClockSignal("sync"))
         bus = platform.request(platform.default_usb_connection)
-        m.submodules.device = self._target.usb_device(bus, Top(**self._target.build),
+        m.submodules.device = self._target.usb_device(bus, Top(self._target.build),
                                                       domain="core")
         return m
 
@@ -133,7 +142,7 @@ class _SerialBoard(Elaboratable):
         m.submodules.rx = rx = UartRx(divisor)
         m.submodules.tx = tx = UartTx(divisor)
         m.submodules.queue = queue = fifo.SyncFIFOBuffered(width=8, depth=self.RX_DEPTH)
-        m.submodules.top = top = Top(**self._build)
+        m.submodules.top = top = Top(self._build)
         m.d.comb += [rx.rx.eq(rx_pin.i), tx_pin.o.eq(tx.tx)]
         wiring.connect(m, rx.o, queue.w_stream)
         wiring.connect(m, queue.r_stream, top.i)
@@ -144,7 +153,10 @@ class _SerialBoard(Elaboratable):
 TARGETS = {
     "cynthion": Target(
         name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_UsbBoard,
-        build=dict(max_width=640, max_height=512, max_roi=64, max_window=7),
+        # Windows to 7, ROI 64 and frames to 640 x 512 fit the 12F (docs/hardware.md); the
+        # defaults are measured on this build (docs/eval.md).
+        build=Build(max_width=640, max_height=512, max_roi=64, max_window=7,
+                    config=Config(k_g=7, k_r=7)),
         budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28},
         overrides={
             # LUNA's descriptor ROM (55 words) in block RAM, not logic: one EBR for ~270 LUT4.
@@ -153,11 +165,11 @@ TARGETS = {
             # 400 LUT4 fewer in all, the record encoder's byte multiplexer most (docs/hardware.md).
             "synth_opts": "-nowidelut",
         },
-        usb=dict(rx_depth=RX_DEPTH, tx_depth=TX_DEPTH)),
+        usb={}),
     "ulx3s-85f": Target(
         name="ulx3s-85f", board="ULX3S (LFE5U-85F)", make_platform=_ulx3s_85f,
         make_design=_SerialBoard,
-        build=dict(max_width=2304, max_height=1152, max_roi=128, max_window=15), budget=None),
+        build=DEFAULT_BUILD, budget=None),
 }
 
 

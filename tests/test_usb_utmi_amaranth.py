@@ -12,8 +12,8 @@ import usb.core
 import usb.util
 
 from lanner.bitstream.boards import TARGETS
-from lanner.golden.protocol import config_packet, frame_packet
-from lanner.golden.system import Config
+from lanner.golden.build import Build
+from lanner.golden.protocol import config_packet, frame_packet, info_packet
 from lanner.golden.top import Device
 from lanner.rtl.top import Top
 from lanner.rtl.usb import PID, UTMI, VID, descriptors
@@ -23,17 +23,15 @@ from lanner.sim.usb_host import (CONFIGURATION, DEVICE, DEVICE_QUALIFIER, STRING
                                  DescriptorMismatch, UsbError, USBPacketID, data, enumerate_device,
                                  parse, simulate, token)
 
-# The top's build for every case here: small frames keep Amaranth's simulator fast. (The one
-# place that names the top's build parameters.)
-BUILD = dict(max_width=16, max_height=8, max_roi=8, max_window=3)
-CONFIG = Config(k_g=3, k_r=3)
+# The top's build for every case here: small frames keep Amaranth's simulator fast.
+BUILD = Build(max_width=16, max_height=8, max_roi=8, max_window=3)
 USB_BOARDS = [name for name, target in TARGETS.items() if target.usb is not None]
 
 
 def design(board, **kwargs):
     """The board's USB device around the small top, on a UTMI bus; ``(design, bus)``."""
     bus = UTMI.create(path=("utmi",))
-    return TARGETS[board].usb_device(bus, Top(**BUILD), **kwargs), bus
+    return TARGETS[board].usb_device(bus, Top(BUILD), **kwargs), bus
 
 
 def run(board, scenario, tmp_path=None, **kwargs):
@@ -53,9 +51,10 @@ def frames(seed, count):
 
 
 def session(seed, count=3, seq=0):
-    """A configuration packet and ``count`` frame packets, numbered from ``seq``."""
-    return config_packet(CONFIG, seq) + b"".join(
-        frame_packet(frame, seq + 1 + n) for n, frame in enumerate(frames(seed, count)))
+    """What the host's session sends: INFO, the build's configuration and ``count`` frame
+    packets, numbered from ``seq``."""
+    return info_packet(seq) + config_packet(BUILD.config, seq + 1) + b"".join(
+        frame_packet(frame, seq + 2 + n) for n, frame in enumerate(frames(seed, count)))
 
 
 def bulk_endpoints(enumeration):
@@ -107,7 +106,7 @@ def test_data_crc16_and_parse(payload):
 def check_against_pyusb(enumeration):
     """The gateware's descriptors are what pyusb reads from the simulated backend of the pyusb
     tests (``tests/test_usb.py``), field by field and string by string."""
-    device = usb.core.find(idVendor=VID, idProduct=PID, backend=SimulatedBackend(Device(**BUILD)))
+    device = usb.core.find(idVendor=VID, idProduct=PID, backend=SimulatedBackend(Device(BUILD)))
     served = {(reply.kind, reply.number): reply.data for reply in enumeration.replies}  # the last
     parts = [served[DEVICE, 0]]
     configuration, offset = served[CONFIGURATION, 0], 0
@@ -164,7 +163,7 @@ def test_a_wrong_descriptor_byte_is_named():
 def test_bulk_session_gives_the_golden_records(board, tmp_path):
     data = session(seed=1)
     assert len(data) > 512 and len(data) % 512          # full packets, the last one short
-    expected = Device(**BUILD).feed(data)
+    expected = Device(BUILD).feed(data)
 
     async def scenario(host):
         out_ep, in_ep, max_packet = bulk_endpoints(await enumerate_device(host))
@@ -190,7 +189,7 @@ async def first_in_packet(host, in_ep, *, ack=True):
 @pytest.mark.parametrize("board", USB_BOARDS)
 def test_toggles_survive_lost_acks_and_clear_halt(board, tmp_path):
     data = session(seed=2, count=4)
-    expected = Device(**BUILD).feed(data)
+    expected = Device(BUILD).feed(data)
 
     async def scenario(host):
         out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host))
@@ -219,7 +218,7 @@ def test_toggles_survive_lost_acks_and_clear_halt(board, tmp_path):
 @pytest.mark.parametrize("board", USB_BOARDS)
 def test_corrupted_packets_are_ignored_and_setup_aborts_a_data_stage(board, tmp_path):
     data = session(seed=3)
-    expected = Device(**BUILD).feed(data)
+    expected = Device(BUILD).feed(data)
     product = descriptors().get_descriptor_bytes(STRING, 2)
     device = descriptors().get_descriptor_bytes(DEVICE)
 
@@ -253,7 +252,7 @@ def test_a_new_session_after_an_abandoned_one(board, how, tmp_path):
     # the records of a device fresh from power-on.
     abandoned = session(seed=4, count=2)
     data = session(seed=5, count=2, seq=7)
-    expected = Device(**BUILD).feed(data)
+    expected = Device(BUILD).feed(data)
 
     async def scenario(host):
         enumeration = await enumerate_device(host)
@@ -277,7 +276,7 @@ def test_a_full_out_buffer_naks_until_the_host_reads(board, rx_depth, tmp_path):
     depth = rx_depth or TARGETS[board].usb["rx_depth"]
     frame_bytes = len(frame_packet(frames(0, 1)[0], 0))
     data = session(seed=6, count=(depth + 2 * 512 + 1500) // frame_bytes + 3)
-    expected = Device(**BUILD).feed(data)
+    expected = Device(BUILD).feed(data)
 
     async def scenario(host):
         out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host))
@@ -302,8 +301,8 @@ def test_a_full_out_buffer_naks_until_the_host_reads(board, rx_depth, tmp_path):
 def test_at_luna_s_own_reset_timing(board, tmp_path):
     # LUNA's reset timers at full length (a 2 ms chirp, 3 ms of idle before a high-speed reset
     # is seen) and the hub's 40 µs chirps: enumeration, a session, a bus reset and another.
-    first, second = session(seed=7), session(seed=8, seq=4)
-    expected = Device(**BUILD).feed(first), Device(**BUILD).feed(second)
+    first, second = session(seed=7), session(seed=8, seq=5)
+    expected = Device(BUILD).feed(first), Device(BUILD).feed(second)
 
     async def scenario(host):
         out_ep, in_ep, size = bulk_endpoints(await enumerate_device(host, expect=descriptors()))
