@@ -414,39 +414,39 @@ class UtmiHost:
                 raise UsbError(f"{name}: the device answered SETUP with {pid.name}, not ACK")
         raise UsbError(f"{name}: no handshake for SETUP, {STRIKES} times")
 
-    async def _control_in_packet(self, name, toggle):
+    async def _control_packet(self, name, direction, transaction):
+        """Repeat ``transaction()`` on endpoint 0 until the device answers it with other than a
+        NAK: ``(pid, payload)``. A STALL raises :class:`Stall`; NAKs past the host's patience
+        and three transactions without an answer raise :class:`UsbError`."""
         strikes, waited = 0, 0
         while True:
-            pid, payload = await self.in_(0)
+            pid, payload = await transaction()
             if pid == USBPacketID.STALL:
                 raise Stall(f"{name}: the device stalled")
-            if pid in (USBPacketID.DATA0, USBPacketID.DATA1):
-                if pid != (USBPacketID.DATA1 if toggle else USBPacketID.DATA0):
-                    raise UsbError(f"{name}: {pid.name} where DATA{toggle} was due")
-                return payload
             if pid is None:
                 strikes += 1
                 if strikes == STRIKES:
-                    raise UsbError(f"{name}: no answer to IN on endpoint 0, {STRIKES} times")
+                    raise UsbError(f"{name}: no answer to {direction} on endpoint 0, "
+                                   f"{STRIKES} times")
+            elif pid != USBPacketID.NAK:
+                return pid, payload
             waited += 1
             if waited > self.patience // 100:
-                raise UsbError(f"{name}: endpoint 0 NAKed IN {waited} times")
+                raise UsbError(f"{name}: endpoint 0 NAKed {direction} {waited} times")
+
+    async def _control_in_packet(self, name, toggle):
+        pid, payload = await self._control_packet(name, "IN", lambda: self.in_(0))
+        if pid != (USBPacketID.DATA1 if toggle else USBPacketID.DATA0):
+            raise UsbError(f"{name}: {pid.name} where DATA{toggle} was due")
+        return payload
 
     async def _control_out_packet(self, name, payload, toggle):
-        strikes, waited = 0, 0
-        while True:
-            pid = await self.out(0, payload, toggle)
-            if pid == USBPacketID.ACK:
-                return
-            if pid == USBPacketID.STALL:
-                raise Stall(f"{name}: the device stalled")
-            if pid is None:
-                strikes += 1
-                if strikes == STRIKES:
-                    raise UsbError(f"{name}: no handshake for OUT on endpoint 0, {STRIKES} times")
-            waited += 1
-            if waited > self.patience // 100:
-                raise UsbError(f"{name}: endpoint 0 NAKed OUT {waited} times")
+        async def out():
+            return await self.out(0, payload, toggle), b""
+
+        pid, _ = await self._control_packet(name, "OUT", out)
+        if pid != USBPacketID.ACK:
+            raise UsbError(f"{name}: {pid.name} to OUT on endpoint 0")
 
     async def control_in(self, request_type, request, value, index, length):
         """A control read: SETUP, IN data stage up to ``length`` bytes, OUT status stage."""

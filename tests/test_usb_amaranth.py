@@ -28,6 +28,16 @@ def stream_bytes(seed):
     return info_packet(9) + b"".join(frames) + reset_packet(2)
 
 
+def simulate(dut, usb_mhz, sync_mhz, host_out, host_in):
+    """Run the bridge with its two clocks until ``host_in`` is done."""
+    sim = Simulator(dut)
+    sim.add_clock(1e-6 / usb_mhz, domain="usb")
+    sim.add_clock(1e-6 / sync_mhz, domain="sync")
+    sim.add_testbench(host_out, background=True)
+    sim.add_testbench(host_in)
+    sim.run()
+
+
 @pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(1, 60, 47), (2, 60, 75)])
 def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
     data = stream_bytes(seed)
@@ -44,12 +54,7 @@ def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
                                  idle_limit=20_000, domain="usb"))
         assert ctx.get(dut.idle)
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6 / usb_mhz, domain="usb")
-    sim.add_clock(1e-6 / sync_mhz, domain="sync")
-    sim.add_testbench(host_out, background=True)
-    sim.add_testbench(host_in)
-    sim.run()
+    simulate(dut, usb_mhz, sync_mhz, host_out, host_in)
     assert bytes(got) == expected
 
 
@@ -78,10 +83,5 @@ def test_bridge_restart_drops_what_is_in_flight(seed, usb_mhz, sync_mhz):
         got.extend(await receive(ctx, dut.tx, 8, len(expected), random.Random(seed + 1), 0.3,
                                  idle_limit=20_000, domain="usb"))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6 / usb_mhz, domain="usb")
-    sim.add_clock(1e-6 / sync_mhz, domain="sync")
-    sim.add_testbench(host_out, background=True)
-    sim.add_testbench(host_in)
-    sim.run()
+    simulate(dut, usb_mhz, sync_mhz, host_out, host_in)
     assert restarted and bytes(got) == expected
