@@ -16,7 +16,7 @@ from lanner.golden.build import Build
 from lanner.golden.protocol import config_packet, frame_packet, info_packet
 from lanner.golden.top import Device
 from lanner.rtl.top import Top
-from lanner.rtl.usb import PID, UTMI, VID, descriptors
+from lanner.rtl.usb import PID, RX_DEPTH, UTMI, VID, descriptors
 from lanner.sim.fast import first_difference
 from lanner.sim.usb_backend import SimulatedBackend, descriptor_fields
 from lanner.sim.usb_host import (CONFIGURATION, DEVICE, DEVICE_QUALIFIER, STRING,
@@ -244,7 +244,11 @@ def test_corrupted_packets_are_ignored_and_setup_aborts_a_data_stage(board, tmp_
 
 
 @pytest.mark.parametrize("board", USB_BOARDS)
-@pytest.mark.parametrize("how", ["set_configuration", "bus_reset"])
+# The bus reset's case is slow (a reset and a second enumeration); it starts the data path over
+# by the same signal as SET_CONFIGURATION, and the slow case at LUNA's timing resets between
+# sessions too.
+@pytest.mark.parametrize("how", ["set_configuration",
+                                 pytest.param("bus_reset", marks=pytest.mark.slow)])
 def test_a_new_session_after_an_abandoned_one(board, how, tmp_path):
     # A host abandons a session halfway (a killed `lanner run`, a reset port), with both toggles
     # at DATA1, records unread and a frame cut short. The next session, after SET_CONFIGURATION
@@ -273,7 +277,7 @@ def test_a_full_out_buffer_naks_until_the_host_reads(board, rx_depth, tmp_path):
     # The host writes and does not read: the records back up into the IN endpoint, the top
     # stops taking bytes, the OUT buffers fill and the endpoint NAKs; the host PINGs, then reads,
     # and every packet arrives once, in order (the board's own 16 KB buffer with -m slow).
-    depth = rx_depth or TARGETS[board].usb["rx_depth"]
+    depth = rx_depth or TARGETS[board].usb.get("rx_depth", RX_DEPTH)
     frame_bytes = len(frame_packet(frames(0, 1)[0], 0))
     data = session(seed=6, count=(depth + 2 * 512 + 1500) // frame_bytes + 3)
     expected = Device(BUILD).feed(data)
