@@ -21,7 +21,6 @@ from amaranth.hdl import *
 
 from ..golden.build import DEFAULT_BUILD, Build
 from ..golden.system import Config
-from ..rtl.usb import RX_DEPTH, RX_MORE
 
 __all__ = ["Target", "TARGETS", "target"]
 
@@ -54,10 +53,13 @@ class Target:
     make_platform : callable
         Returns a fresh instance of the board's Amaranth platform.
     make_design : callable
-        Returns the board's top-level elaboratable for the top's build parameters.
+        Returns the board's top-level elaboratable for the target (its build, its USB device).
     overrides : dict
         Amaranth build overrides of the board's toolchain (``synth_opts``,
         ``script_after_read``, ...), on top of those the flow sets itself.
+    usb : dict or None
+        Keyword arguments of the board's :class:`lanner.rtl.usb.UsbDevice` (its FIFO depths;
+        ``{}``: the device's defaults); None: the board has no USB device.
     """
     name: str
     board: str
@@ -66,14 +68,26 @@ class Target:
     make_platform: Callable = field(repr=False)
     make_design: Callable = field(repr=False)
     overrides: dict = field(default_factory=dict)
+    usb: dict | None = None
 
     def platform(self):
         """A fresh instance of the board's Amaranth platform."""
         return self.make_platform()
 
     def design(self):
-        """The board's top-level elaboratable, of its build."""
-        return self.make_design(self.build)
+        """The board's top-level elaboratable, of its build (and USB device)."""
+        return self.make_design(self)
+
+    def usb_device(self, bus, core, **kwargs):
+        """The board's USB device carrying ``core`` on ``bus``: its ULPI PHY in the board's
+        design, the UTMI side of one in simulation (``lanner.sim.usb_host``). ``kwargs`` go to
+        :class:`~lanner.rtl.usb.UsbDevice` over the board's own (a test's descriptor collection,
+        a smaller buffer)."""
+        from ..rtl.usb import UsbDevice
+
+        if self.usb is None:
+            raise ValueError(f"board {self.name!r} has no USB device")
+        return UsbDevice(bus, core, **{**self.usb, **kwargs})
 
     @property
     def device(self):
@@ -85,17 +99,14 @@ class _UsbBoard(Elaboratable):
     """Clocks, the USB device and the top: what every board shares.
 
     A board says where its ULPI PHY is (:meth:`phy`), which elaboratable makes the ``usb`` and
-    ``sync`` domains (:meth:`clocks`), the pipeline's clock (``SYNC_MHZ``) and how many bytes
-    wait for the pipeline (``RX_DEPTH`` across the clocks and ``RX_MORE`` behind them,
-    :class:`lanner.rtl.usb.UsbBridge`; the Cynthion's by default).
+    ``sync`` domains (:meth:`clocks`) and the pipeline's clock (``SYNC_MHZ``); its target, how
+    many bytes wait for the pipeline (``Target.usb``).
     """
 
     SYNC_MHZ = None
-    RX_DEPTH = RX_DEPTH
-    RX_MORE = RX_MORE
 
-    def __init__(self, build):
-        self._build = build
+    def __init__(self, target):
+        self._target = target
 
     def phy(self, platform):
         """The ULPI resource."""
@@ -107,12 +118,14 @@ class _UsbBoard(Elaboratable):
 
     def elaborate(self, platform):
         from ..rtl.top import Top
-        from ..rtl.usb import UsbDevice
 
         m = Module()
         m.submodules.clocks = self.clocks(platform)
-        m.submodules.device = UsbDevice(self.phy(platform), Top(self._build),
-                                        rx_depth=self.RX_DEPTH, rx_more=self.RX_MORE)
+        # The top on sync's clock in a domain of its own: the USB device drives its reset.
+        m.domains.core = ClockDomain("core")
+        m.d.comb += ClockSignal("core").eq(ClockSignal("sync"))
+        m.submodules.device = self._target.usb_device(self.phy(platform),
+                                                      Top(self._target.build), domain="core")
         return m
 
 
@@ -137,10 +150,6 @@ class _Ecpix5(_UsbBoard):
     # Above the bulk rate with room for a frame's ROI work; timing met with margin over seeds
     # (docs/hardware.md, "The ECPIX-5 design").
     SYNC_MHZ = 62.5
-    # What arrives at the bulk rate during a frame's ROI work: a full 128 x 128 ROI with up to
-    # 6 recall passes (real targets take 2 to 4) before the host is NAKed.
-    RX_DEPTH = 131072
-    RX_MORE = 0         # one FIFO: block RAM is plenty on the 85F
 
     def phy(self, platform):
         bus = platform.request("ulpi")
@@ -174,14 +183,19 @@ TARGETS = {
             # Wide multiplexers from LUT4s alone, not LUT4 pairs joined by PFUMX/L6MUX: about
             # 400 LUT4 fewer in all, the record encoder's byte multiplexer most (docs/hardware.md).
             "synth_opts": "-nowidelut",
-        }),
+        },
+        usb={}),
     "ecpix5-85f": Target(
         name="ecpix5-85f", board="ECPIX-5 85F", make_platform=_ecpix5_85f, make_design=_Ecpix5,
         # The fast model's default build: `--backend sim` runs what this board runs.
         build=DEFAULT_BUILD,
         # The LFE5UM5G-85F (ECP5 family data sheet: 84K LUTs, 208 sysMEM blocks, 156 18x18
         # multipliers; the exact LUT and FF counts are the die's, as nextpnr reports them).
-        budget={"lut4": 83_640, "ff": 83_640, "ebr": 208, "mult18": 156}),
+        budget={"lut4": 83_640, "ff": 83_640, "ebr": 208, "mult18": 156},
+        # What arrives at the bulk rate during a frame's ROI work: a full 128 x 128 ROI with up
+        # to 6 recall passes (real targets take 2 to 4) before the host is NAKed; one FIFO, as
+        # block RAM is plenty on the 85F.
+        usb={"rx_depth": 131072, "rx_more": 0}),
 }
 
 

@@ -129,10 +129,10 @@ def test_board_build_at_usb_rate(board):
     # A board's own build: equal to golden at those sizes with the bytes arriving at the bulk
     # rate in bytes per cycle of the board's pipeline clock, one frame at a time (as from a
     # camera: the device is idle when each starts) and back to back (a file), and never more
-    # bytes waiting than the device buffers (rtl.usb.UsbBridge's FIFO, the board's RX_DEPTH,
+    # bytes waiting than the device buffers (rtl.usb.UsbBridge's FIFOs, the board's `usb` depths,
     # and the OUT endpoint's second packet): the host is never NAKed.
     from lanner.bitstream.boards import TARGETS
-    from lanner.rtl.usb import MAX_PACKET
+    from lanner.rtl.usb import MAX_PACKET, RX_DEPTH, RX_MORE
 
     target = TARGETS[board]
     build, design = target.build, target.make_design
@@ -150,7 +150,8 @@ def test_board_build_at_usb_rate(board):
     assert sum(r.detected for r in results(golden)) > 5
     together = FastModel(build)
     assert first_difference(golden, together.feed(b"".join(packets), rate=rate)) is None
-    buffered = design.RX_DEPTH + design.RX_MORE + MAX_PACKET
+    usb = {"rx_depth": RX_DEPTH, "rx_more": RX_MORE, **target.usb}
+    buffered = usb["rx_depth"] + usb["rx_more"] + MAX_PACKET
     waited = {"one at a time": model.max_backlog, "back to back": together.max_backlog}
     print(f"{board}: bytes waited {waited}, {buffered} buffered")
     assert max(waited.values()) <= buffered, f"bytes waited: {waited}, {buffered} buffered"

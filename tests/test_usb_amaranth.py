@@ -28,6 +28,16 @@ def stream_bytes(seed):
     return info_packet(9) + b"".join(frames) + reset_packet(2)
 
 
+def simulate(dut, usb_mhz, sync_mhz, host_out, host_in):
+    """Run the bridge with its two clocks until ``host_in`` is done."""
+    sim = Simulator(dut)
+    sim.add_clock(1e-6 / usb_mhz, domain="usb")
+    sim.add_clock(1e-6 / sync_mhz, domain="sync")
+    sim.add_testbench(host_out, background=True)
+    sim.add_testbench(host_in)
+    sim.run()
+
+
 @pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(1, 60, 47), (2, 60, 75)])
 def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
     data = stream_bytes(seed)
@@ -44,10 +54,34 @@ def test_bridge_crosses_clocks(seed, usb_mhz, sync_mhz):
                                  idle_limit=20_000, domain="usb"))
         assert ctx.get(dut.idle)
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-6 / usb_mhz, domain="usb")
-    sim.add_clock(1e-6 / sync_mhz, domain="sync")
-    sim.add_testbench(host_out, background=True)
-    sim.add_testbench(host_in)
-    sim.run()
+    simulate(dut, usb_mhz, sync_mhz, host_out, host_in)
     assert bytes(got) == expected
+
+
+@pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(3, 60, 47), (4, 60, 240)])
+def test_bridge_restart_drops_what_is_in_flight(seed, usb_mhz, sync_mhz):
+    # Half a session in flight (a frame cut short in rx, a record stuck in tx), then a restart:
+    # the next session's records are those of a device fresh from power-on. The INFO record
+    # fills tx and stops the top, so what follows it must fit in rx: 54 bytes of a frame.
+    abandoned, data = stream_bytes(seed)[:80], stream_bytes(seed + 10)
+    expected = Device(BUILD).feed(data)
+    dut = UsbBridge(Top(BUILD), rx_depth=64, tx_depth=16)
+    rng = random.Random(seed)
+    restarted, got = [], []
+
+    async def host_out(ctx):
+        await send(ctx, dut.rx, 8, list(abandoned), rng, 0.3, domain="usb")
+        await ctx.tick("usb").repeat(2000)
+        ctx.set(dut.restart, 1)
+        await ctx.tick("usb")
+        ctx.set(dut.restart, 0)
+        restarted.append(True)
+        await send(ctx, dut.rx, 8, list(data), rng, 0.3, domain="usb")
+
+    async def host_in(ctx):
+        await ctx.tick("usb").until(dut.restart)
+        got.extend(await receive(ctx, dut.tx, 8, len(expected), random.Random(seed + 1), 0.3,
+                                 idle_limit=20_000, domain="usb"))
+
+    simulate(dut, usb_mhz, sync_mhz, host_out, host_in)
+    assert restarted and bytes(got) == expected
