@@ -160,8 +160,11 @@ def test_both_boards_serve_the_same_descriptors():
     roms = [re.search(r"cell \$meminit_v2 .*?connect \\DATA (\S+)\n", module(rtlil, DESCRIPTOR_ROM),
                       re.DOTALL).group(1) for rtlil in (cynthion, ecpix5)]
     assert roms[0] == roms[1] and roms[0].startswith("1760'")       # 55 words of 32 bits
-    for endpoint in ("USBStreamOutEndpoint", "USBStreamInEndpoint"):
-        assert f"\nmodule \\lanner.device.usb.{endpoint}\n" in ecpix5
+    # ... and the same modules in the device's USB block (its endpoints among them).
+    cynthion_usb, ecpix5_usb = (set(re.findall(r"\nmodule \\(lanner\.device\.usb\.\S+)\n", rtlil))
+                                for rtlil in (cynthion, ecpix5))
+    assert cynthion_usb == ecpix5_usb
+    assert "lanner.device.usb.USBStreamInEndpoint" in ecpix5_usb
 
 
 @pytest.mark.parametrize("input_mhz, output_mhz, dividers", [
