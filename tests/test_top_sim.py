@@ -118,9 +118,9 @@ def test_oversize_truncated_and_corrupt(model):
 # USB 2.0 high-speed bulk at its most: 13 packets of 512 bytes per 125 µs microframe, in bytes
 # per millisecond.
 USB_HS_BULK = 53_248
-# The detector's frames on each board (the Cynthion's whole build, 2304 x 1152 on the 85F) and
-# clouds it acquires in (at 2304 wide, high clouds give no detection in these 20 frames).
-BOARD_SCENES = {"cynthion": ((640, 512), "high"), "ecpix5-85f": ((2304, 1152), "medium")}
+# The detector's frames on each board (the Cynthion's whole build, 2304 x 1152 on the 85F), in
+# high-contrast clouds: the most ROI work between frames, and the target acquired (16-17 of 20).
+BOARD_SCENES = {"cynthion": ((640, 512), "high"), "ecpix5-85f": ((2304, 1152), "high")}
 
 
 @pytest.mark.slow
