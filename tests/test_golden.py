@@ -9,6 +9,7 @@ from skimage.morphology import reconstruction
 from lanner import golden
 from lanner.golden import Polarity
 from recall_cases import ADVERSARIAL, serpentine
+from threshold_cases import near_tie_frames
 
 RANDOM_CASES = 200
 SQUARE = np.ones((3, 3), np.uint8)
@@ -118,6 +119,19 @@ def test_threshold_edge_cases(shape, fill, k):
         for polarity in Polarity:
             assert np.array_equal(golden.adaptive_threshold(image, k, c, polarity),
                                   opencv_threshold(image, k, c, polarity))
+
+
+@pytest.mark.parametrize("k", [3, 5, 15, 31])
+@pytest.mark.parametrize("c", [-6, 0, 9])
+def test_threshold_near_ties(k, c):
+    """Pixels at p = mean - c and one step either side: marked exactly when p <= mean - c."""
+    rng = np.random.default_rng(k * 10 + c)
+    for frame, ties in near_tie_frames(rng, [(9, 13), (23, 37), (1, 40), (40, 2), (33, 47)], k, c):
+        got = golden.adaptive_threshold(frame, k, c, Polarity.BOTH)
+        assert np.array_equal(got, opencv_threshold(frame, k, c, Polarity.BOTH))
+        for y, x, bright, d in ties:
+            one = golden.adaptive_threshold(frame, k, c, Polarity.BRIGHT if bright else Polarity.DARK)
+            assert one[y, x] == (d <= 0), (y, x, bright, d)
 
 
 def test_threshold_flat_image_marks_by_sign_of_c():

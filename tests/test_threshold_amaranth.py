@@ -13,6 +13,7 @@ from lanner.rtl.stream import pixel_layout
 from lanner.rtl.threshold import AdaptiveThreshold, SharedThreshold
 from lanner.sim.amaranth_stream import check_stream_kernel, receive, send
 from lanner.sim.frames import FrameMismatch, check_beats, frame_beats
+from threshold_cases import near_tie_frames
 
 SEEDS = [1, 2, 3]
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
@@ -67,6 +68,18 @@ def test_threshold_amaranth_runtime_window(window, lanes, tmp_path):
     """A build for k = 9 runs any odd window up to 9 exactly as golden with that window."""
     rng = np.random.default_rng(window)
     run(frames_for(rng, lanes), 9, 3, Polarity.BOTH, 2, lanes, tmp_path, window=window)
+
+
+@pytest.mark.parametrize("lanes, k, window, seed", [
+    (1, 3, None, 1), (1, 9, None, 2), (1, 9, 5, 3), (2, 5, None, 3), (4, 3, None, 1),
+    (4, 9, None, 2)])
+def test_threshold_amaranth_near_ties(lanes, k, window, seed, tmp_path):
+    """Pixels at p = mean - c and one step either side, dark and bright: a comparison off by one
+    step marks some of them wrongly."""
+    rng = np.random.default_rng(seed)
+    c = int(rng.integers(-8, 12))
+    frames = near_tie_frames(rng, [(9, 12), (13, 8), (5, 36)], window or k, c)
+    run([f for f, _ in frames], k, c, Polarity.BOTH, seed, lanes, tmp_path, window=window)
 
 
 @pytest.mark.parametrize("window", [0, 1, 4])
@@ -138,8 +151,20 @@ def test_shared_threshold_serves_two_streams_with_their_parameters(seed, tmp_pat
     frames = [[rng.integers(0, 256, shape, dtype=np.uint8) for shape in shapes]
               for shapes in ([(9, 40), (5, 64), (1, 1)], [(7, 7), (3, 12), (13, 5), (1, 9)])]
     streams = [(frames[0], 5, 4, Polarity.DARK), (frames[1], 7, -3, Polarity.BOTH)]
-    got = run_shared(streams, seed, tmp_path / "shared.vcd")
+    check_shared(streams, run_shared(streams, seed, tmp_path / "shared.vcd"))
+
+
+def check_shared(streams, got):
     for n, (stream_frames, window, c, polarity) in enumerate(streams):
         pixels = 2 if n == 0 else 0         # bits 1 to 8 of stream 0: the gray pixel
         check_beats([adaptive_threshold(f, window, c, polarity).astype(int) + pixels * f.astype(int)
                      for f in stream_frames], got[n])
+
+
+def test_shared_threshold_near_ties(tmp_path):
+    """Near-tie pixels on both streams, each at its own window and offset."""
+    rng = np.random.default_rng(4)
+    streams = [([f for f, _ in near_tie_frames(rng, [(9, 20)], 5, 6)], 5, 6, Polarity.BOTH),
+               ([f for f, _ in near_tie_frames(rng, [(12, 14)], 7, -4)], 7, -4,
+                Polarity.BOTH)]
+    check_shared(streams, run_shared(streams, 4, tmp_path / "shared.vcd"))

@@ -1,10 +1,13 @@
 """The adaptive-threshold kernel in Verilator through cocotb, bit-exact against golden."""
 
+import numpy as np
 import pytest
 
+from lanner.golden import Polarity
 from lanner.host.data import demo_frame_path
 from lanner.rtl.threshold import AdaptiveThreshold
 from lanner.sim import runner
+from threshold_cases import near_tie_frames
 
 MODULE = "lanner.sim.testbench.threshold"
 SEEDS = [1, 2, 3]
@@ -36,6 +39,19 @@ def test_threshold_cocotb_random_frames(threshold_build, build_root):
 def test_threshold_cocotb_malformed(threshold_build, build_root):
     name, k, max_width, build = threshold_build
     runner.run(build, MODULE, "malformed", _config(k, max_width), build_root / name / "malformed")
+
+
+def test_threshold_cocotb_near_ties(threshold_build, build_root):
+    """Pixels at p = mean - c and one step either side, at the build's window and a smaller one."""
+    name, k, max_width, build = threshold_build
+    rng = np.random.default_rng(k)
+    cases = []
+    for window, c in {(k, 5), (3, -2)}:
+        frames = near_tie_frames(rng, [(9, 13), (17, 33)], window, c)
+        cases.append({"frames": [f.tolist() for f, _ in frames], "c": c,
+                      "polarity": int(Polarity.BOTH), "window": window})
+    runner.run(build, MODULE, "given_frames", _config(k, max_width, cases=cases),
+               build_root / name / "near_ties")
 
 
 @pytest.mark.parametrize("threshold_build", ["k7_w640"], indirect=True)

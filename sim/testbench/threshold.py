@@ -1,7 +1,9 @@
 """cocotb testbench of the adaptive-threshold kernel against the golden model.
 
 Configuration (from :func:`lanner.sim.cocotb_stream.config`): ``k``, ``max_width``, ``seeds``,
-``shapes`` (frame sizes as [rows, columns]), ``real_frame`` (a PNG path), ``flip``.
+``shapes`` (frame sizes as [rows, columns]), ``real_frame`` (a PNG path), ``flip``, ``cases``
+(frames given by the test: a list of ``{"frames": [rows of pixels, ...], "c", "polarity",
+"window"}``).
 """
 
 import cocotb
@@ -56,6 +58,18 @@ async def random_frames(dut):
         # Smaller runtime windows on the same build.
         for window in (w for w in (3, 5, 15) if w < tb.cfg["k"]):
             await tb.run(frames, c=4, polarity=Polarity.BOTH, window=window)
+        assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
+
+
+@cocotb.test()
+async def given_frames(dut):
+    """The test's own frames (e.g. near ties) with their parameters, per seed."""
+    tb = make_tb(dut)
+    async for _ in tb.each_seed():
+        for case in tb.cfg["cases"]:
+            frames = [np.array(f, np.uint8) for f in case["frames"]]
+            await tb.run(frames, c=case["c"], polarity=Polarity(case["polarity"]),
+                         window=case["window"])
         assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
 
 
