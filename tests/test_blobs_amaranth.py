@@ -14,6 +14,7 @@ from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import run_record_kernel
 from lanner.sim.frames import check_records, pack
+from blob_cases import TIE_BREAKS, tie_break_frame
 
 GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)]
 EMPTY = dict.fromkeys(golden.Moments._fields, 0)
@@ -67,6 +68,15 @@ def test_blobs_named_shapes():
     gates = [None] * len(frames)
     params = [(96, 1)] * len(frames)
     records = run(frames, gates, params, seed=1)
+    check_records([expected(f, None, 96, 1) for f in frames], records)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_blobs_tie_breaks(seed):
+    """Blobs equal in the key fields before one and different in it, one field after another
+    (``blob_cases.py``): the gateware's order picks golden's winner."""
+    frames = [tie_break_frame(name)[0] for name in TIE_BREAKS]
+    records = run(frames, [None] * len(frames), [(96, 1)] * len(frames), seed=seed)
     check_records([expected(f, None, 96, 1) for f in frames], records)
 
 

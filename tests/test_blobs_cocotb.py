@@ -4,6 +4,7 @@ import pytest
 
 from lanner.rtl.blobs import Blobs, SkyLimit
 from lanner.sim import runner
+from blob_cases import TIE_BREAKS, tie_break_frame
 
 MODULE = "lanner.sim.testbench.blobs"
 SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [19, 13]]
@@ -26,6 +27,15 @@ def _config(kernel, **extra):
 def test_blobs_cocotb(kernel_build, testcase, build_root):
     kernel, build = kernel_build
     runner.run(build, MODULE, testcase, _config(kernel), build_root / kernel / testcase)
+
+
+@pytest.mark.parametrize("kernel_build", ["blobs"], indirect=True)
+def test_blobs_cocotb_tie_breaks(kernel_build, build_root):
+    """The tie-break key field by field (``blob_cases.py``)."""
+    kernel, build = kernel_build
+    frames = [tie_break_frame(name)[0].astype(int).tolist() for name in TIE_BREAKS]
+    runner.run(build, MODULE, "given_frames", _config(kernel, frames=frames),
+               build_root / kernel / "tie_breaks")
 
 
 @pytest.mark.parametrize("kernel_build", ["blobs"], indirect=True)

@@ -7,6 +7,7 @@ import scipy.ndimage as ndi
 
 from lanner.golden.blobs import blobs, select, sky_limit
 from lanner.golden.centroid import Moments
+from blob_cases import TIE_BREAKS, tie_break_frame
 
 
 def _oracle(image):
@@ -79,6 +80,54 @@ def test_select_largest_fitting_blob():
 def test_select_ties_are_independent_of_order():
     a, b = _m(6, 10, 3, 3), _m(6, 2, 7, 3)
     assert select([a, b], 8, 1) == select([b, a], 8, 1) == a      # the higher one wins
+
+
+#: The key fields of select's order that can decide, in order (docs/system.md step 5).
+KEY = ("count", "ymin", "xmin", "ymax")
+
+
+def _oracle_blob_at(image, pixel):
+    """The moments of the 8-connected component holding ``pixel``, from OpenCV's labels."""
+    _, labels = cv2.connectedComponents(image.astype(np.uint8), connectivity=8)
+    ys, xs = np.nonzero(labels == labels[pixel])
+    return Moments(len(xs), int(xs.sum()), int(ys.sum()), int(xs.min()), int(xs.max()),
+                   int(ys.min()), int(ys.max()))
+
+
+@pytest.mark.parametrize("name", TIE_BREAKS)
+def test_select_tie_breaks_field_by_field(name):
+    """Two blobs equal in the key fields before the one named, different in it: the winner is
+    the hand-drawn one, in either candidate order."""
+    frame, first = tie_break_frame(name)
+    pair = _oracle(frame)
+    field = name.split(",")[0]
+    assert len(pair) == 2
+    assert all(getattr(pair[0], f) == getattr(pair[1], f) for f in KEY[:KEY.index(field)])
+    assert getattr(pair[0], field) != getattr(pair[1], field)
+    winner = _oracle_blob_at(frame, first)
+    candidates = blobs(frame)
+    assert select(candidates, 96, 1) == select(candidates[::-1], 96, 1) == winner
+
+
+def test_blobs_sharing_a_top_left_corner_are_nested():
+    """Why select's key fields after ymax never decide: two blobs of one image with equal ymin
+    and xmin are nested, one in the corner the other cuts off, so one box ends strictly above
+    and left of the other's end. Checked on every 4×4 frame and on random larger ones."""
+    every = ((np.arange(1 << 16)[:, None] >> np.arange(16)) & 1).astype(np.uint8).reshape(-1, 4, 4)
+    rng = np.random.default_rng(5)
+    frames = list(every) + list((rng.random((3000, 7, 8)) < 0.45).astype(np.uint8))
+    nested = 0
+    for frame in frames:
+        n, _, stats, _ = cv2.connectedComponentsWithStats(frame, connectivity=8)
+        corners = {}
+        for x, y, w, h, _ in stats[1:n]:
+            corners.setdefault((x, y), []).append((y + h - 1, x + w - 1))
+        for ends in corners.values():
+            ends.sort()
+            for (ymax_a, xmax_a), (ymax_b, xmax_b) in zip(ends, ends[1:]):
+                assert ymax_a < ymax_b and xmax_a < xmax_b, frame
+                nested += 1
+    assert nested > 100, nested      # the property was exercised
 
 
 def test_select_rejects_bad_parameters():

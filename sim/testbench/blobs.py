@@ -1,7 +1,7 @@
 """cocotb testbench of the blob stage and the sky limit against their golden twins.
 
 Configuration: ``kernel`` (``blobs`` or ``sky``), ``max_width``, ``max_height``, ``seeds``,
-``shapes``, ``flip``.
+``shapes``, ``flip``, ``frames`` (binary frames given by the test, as lists of rows).
 """
 
 import cocotb
@@ -64,6 +64,16 @@ async def random_frames(dut):
             await tb.run(frames[-8:], gate=(2, 1, 9, 7), max_side=5, min_count=1)
             await tb.run(frames[-8:], gate=(-3, -2, 40, 40), max_side=255, min_count=6)
         assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
+
+
+@cocotb.test()
+async def given_frames(dut):
+    """The test's own frames (e.g. the tie-break cases), every blob a candidate, per seed."""
+    tb = make_tb(dut)
+    frames = [np.array(f, np.uint8) for f in tb.cfg["frames"]]
+    async for _ in tb.each_seed():
+        await tb.run(frames, max_side=96, min_count=1)
+    assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
 
 
 @cocotb.test()
