@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 from amaranth.sim import Simulator
 
-from lanner.golden.kalman import Kalman, Params
+from lanner.golden.kalman import Kalman, Params, Prediction
 from lanner.rtl.kalman import KalmanFilter, measurement_layout, prediction_layout
 from lanner.sim.amaranth_stream import receive, send
 from lanner.sim.frames import check_records
 from kalman_tracks import random_steps, saturating_steps, scenario_tracks
+from vectors import kalman_vectors
 
 
 def simulate(steps, params, seed=1, gaps=(0.3, 0.3)):
@@ -61,3 +62,12 @@ def test_kalman_amaranth_saturation():
     want = expected(steps, params)
     assert any(step["saturated"] for step in want), "the case should saturate"
     check_records(want, simulate(steps, params))
+
+
+def test_kalman_amaranth_frozen_vectors():
+    """The gateware against the frozen vectors themselves (``tests/data/kalman_vectors.json``,
+    derived from docs/kalman.md, not from the integer model)."""
+    for vectors in kalman_vectors():
+        steps = [None if s is None else tuple(s) for s in vectors["steps"]]
+        want = [dict(zip(Prediction._fields, p)) for p in vectors["predictions"]]
+        check_records(want, simulate(steps, Params(**vectors["params"])))

@@ -13,6 +13,7 @@ from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.sim.fast import FastModel, ModelError, build_library, first_difference
 from packet_streams import packet_stream
+from vectors import device_vectors
 
 ASSET = Path(__file__).resolve().parents[1] / "host" / "assets" / "V_AIRPLANE_012_f100.png"
 CLIPS = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "halmstad" / "dev" / "clips"
@@ -99,6 +100,14 @@ def test_real_clip(model, clip):
     assert frames, path
     check(model, b"".join(frame_packet(f if n % 4 == 0 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY),
                                        n) for n, f in enumerate(frames)))
+
+
+def test_frozen_device_vectors(model):
+    """The gateware's bytes against the frozen answer itself (``tests/data/device_vectors.npz``,
+    derived from the documents, not from the golden device)."""
+    stream, answer = device_vectors()
+    difference = first_difference(answer, model.feed(stream))
+    assert difference is None, difference
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
