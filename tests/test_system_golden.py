@@ -1,13 +1,18 @@
 """The golden per-frame system: acquisition, tracking, gating, coasting, loss, confirmation, sky
 limit, blob selection, result contract."""
 
+import csv
+
 import cv2
 import numpy as np
 import pytest
 
-from lanner.golden.kalman import F_POS, Params
-from lanner.golden.system import Config, Flags, Status, System, run
-from synthetic import moving_target
+from lanner.golden.centroid import Moments
+from lanner.golden.kalman import F_POS, Params, Prediction
+from lanner.golden.roi import Window
+from lanner.golden.system import Config, Flags, Record, Status, System, run
+from lanner.host.data import demo_frame_path
+from synthetic import colour, moving_target
 
 
 def test_acquires_and_tracks_a_moving_target():
@@ -21,9 +26,13 @@ def test_acquires_and_tracks_a_moving_target():
         assert record.status == Status.TRACKING and record.detected
         # The silhouette may take a neighbour pixel: its centroid is within a pixel of the centre.
         assert abs(record.x / (1 << F_POS) - x) < 1 and abs(record.y / (1 << F_POS) - y) < 1
-        # Sky beside a dark target is brighter than the local mean, which the target pulls down:
-        # the bright ROI threshold marks some of it, so the silhouette is a few pixels wider.
-        assert 9 <= record.wing >> F_POS <= 15
+        # The wingspan is the silhouette's bounding-box width (docs/system.md step 8), and the
+        # silhouette holds the whole 9-pixel cross. Sky beside a dark target is brighter than
+        # the local mean, which the target pulls down: the bright ROI threshold marks some of
+        # it, so the silhouette may be a few pixels wider.
+        s = record.silhouette
+        assert record.wing == (s.xmax - s.xmin + 1) << F_POS and record.wing >> F_POS <= 15
+        assert s.xmin + record.roi.x <= x - 4 and s.xmax + record.roi.x >= x + 4
 
 
 def test_coasts_through_a_gap_then_loses_the_track():
@@ -110,20 +119,45 @@ def test_rejects_bad_config(field, value, message):
         System(Config()._replace(**{field: value}))
 
 
-def test_record_contract_fields():
-    frames, _ = moving_target(frames=3)
-    for n, record in enumerate(run(frames)):
-        data = record.as_json()
-        for key in ("frame", "detected", "x", "y", "wing_px", "status"):
-            assert key in data
-        assert data["frame"] == n
-        assert (data["x"] is None) == (not data["detected"])
+def test_record_contract_values():
+    """as_json of two hand-made records, field by field (DESIGN §9, docs/system.md)."""
+    px = 1 << F_POS
+    silhouette = Moments(5, 30, 45, 4, 8, 9, 9)
+    prediction = Prediction(53 * px, 20 * px + px // 4, 5 * px, 99, 98, 200, 1, 0, 4)
+    detected = Record(7, Status.TRACKING, Flags.NOT_CONVERGED | Flags.SATURATED,
+                      Moments(6, 300, 120, 48, 56, 19, 21), Moments(6, 300, 120, 48, 56, 19, 21),
+                      100, Window(44, 11, 17, 17), 3, silhouette, True, True,
+                      52 * px + px // 2, 20 * px, 5 * px, prediction)
+    moments = {"count": 5, "sum_x": 30, "sum_y": 45, "xmin": 4, "xmax": 8, "ymin": 9, "ymax": 9}
+    found = {"count": 6, "sum_x": 300, "sum_y": 120, "xmin": 48, "xmax": 56, "ymin": 19, "ymax": 21}
+    assert detected.as_json() == {
+        "frame": 7, "detected": True, "x": 52.5, "y": 20.0, "wing_px": 5.0, "status": "tracking",
+        "flags": ["not_converged", "saturated"], "roi": [44, 11, 17, 17], "recall_passes": 3,
+        "measured": True, "sky_rows": 100, "global": found, "blob": found,
+        "silhouette": moments, "predicted": {"x": 53.0, "y": 20.25, "wing": 5.0}}
+    coasting = detected._replace(status=Status.COASTING, flags=Flags.REJECTED, measured=False,
+                                 detected=False, x=0, y=0, wing=0)
+    assert coasting.as_json() == {
+        **detected.as_json(), "detected": False, "x": None, "y": None, "wing_px": None,
+        "status": "coasting", "flags": ["rejected"], "measured": False}
 
 
-def test_colour_frames_are_converted_to_gray():
-    frames, _ = moving_target(frames=4)
-    colour = [np.repeat(f[..., None], 3, axis=2) for f in frames]
-    assert [r.as_json() for r in run(colour)] == [r.as_json() for r in run(frames)]
+def test_colour_frames_are_converted_as_opencv_does():
+    frames, _ = moving_target(frames=6)
+    bgr = colour(frames)
+    records = run(bgr)
+    assert records == run([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in bgr])
+    assert records != run([f[..., ::-1].copy() for f in bgr]), "R and B must matter here"
+    assert any(r.detected for r in records)
+
+
+def test_the_bundled_real_colour_frame():
+    """The real colour frame (the aircraft drifting over it): the records of OpenCV's gray."""
+    image = cv2.imread(str(demo_frame_path()), cv2.IMREAD_COLOR)
+    frames = [np.roll(image, (n // 2, n), axis=(0, 1)) for n in range(3)]
+    records = run(frames)
+    assert records == run([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames])
+    assert records != run([f[..., ::-1].copy() for f in frames]), "R and B must matter here"
 
 
 def test_rejects_bad_frames():
@@ -134,13 +168,23 @@ def test_rejects_bad_frames():
         system.step(np.zeros((0, 4), np.uint8))
 
 
-def test_real_clip_runs(halmstad_frames):
-    clip = halmstad_frames[0].parent.parent / "clips" / "V_AIRPLANE_012.mp4"
-    capture = cv2.VideoCapture(str(clip))
+def test_real_clip_detects_inside_the_labels(halmstad_frames):
+    """The first 10 colour frames of a real clip: the records of OpenCV's gray of them; the
+    aircraft is detected once confirmed, every detection inside its labelled box."""
+    clips = halmstad_frames[0].parent.parent / "clips"
+    capture = cv2.VideoCapture(str(clips / "V_AIRPLANE_012.mp4"))
     frames = []
     while len(frames) < 10:
         ok, frame = capture.read()
-        assert ok, f"cannot read {clip}"
+        assert ok, f"cannot read {clips}"
         frames.append(frame)
     records = run(frames)
-    assert len(records) == 10 and all(r.frame == n for n, r in enumerate(records))
+    assert records == run([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames])
+    with (clips / "V_AIRPLANE_012_LABELS.csv").open() as labels:
+        boxes = {int(row["frame"]): [float(row[k]) for k in ("x", "y", "width", "height")]
+                 for row in csv.DictReader(labels)}
+    detections = [r.as_json() for r in records if r.detected]
+    assert len(detections) >= 5
+    for d in detections:
+        x, y, w, h = boxes[d["frame"]]
+        assert x - 1 <= d["x"] <= x + w + 1 and y - 1 <= d["y"] <= y + h + 1, d

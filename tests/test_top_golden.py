@@ -2,6 +2,7 @@
 
 import struct
 
+import cv2
 import numpy as np
 import pytest
 
@@ -14,7 +15,7 @@ from lanner.golden.system import Config, run
 from lanner.golden.top import Device
 from lanner.host.session import ProtocolError, Session
 from lanner.host.transport import GoldenTransport, TransportError, open_transport
-from synthetic import moving_target
+from synthetic import colour, moving_target
 
 
 def records(data):
@@ -84,11 +85,11 @@ def test_chunking_does_not_matter():
 
 
 def test_bgr_frames_and_the_horizon_field():
-    frames, _ = moving_target(frames=4)
-    colour = [np.repeat(f[..., None], 3, axis=2) for f in frames]
+    bgr = colour(moving_target(frames=4)[0])        # channels that differ: OpenCV's gray
     device = Device()
-    out = b"".join(device.feed(frame_packet(f, n, horizon=40)) for n, f in enumerate(colour))
-    assert results(out) == run(frames, horizons=[40] * 4)
+    out = b"".join(device.feed(frame_packet(f, n, horizon=40)) for n, f in enumerate(bgr))
+    assert results(out) == run([cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in bgr],
+                               horizons=[40] * 4)
     assert all(r.sky == 32 for r in results(out))
 
 

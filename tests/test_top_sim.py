@@ -13,6 +13,7 @@ from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.sim.fast import FastModel, ModelError, build_library, first_difference
 from packet_streams import packet_stream
+from synthetic import colour, moving_target
 from vectors import device_vectors
 
 ASSET = Path(__file__).resolve().parents[1] / "host" / "assets" / "V_AIRPLANE_012_f100.png"
@@ -83,6 +84,23 @@ def test_bundled_real_frame(model):
     # The aircraft drifting a few pixels per frame over the real sky.
     frames = [np.roll(frame, (n // 2, n), axis=(0, 1)) for n in range(8)]
     check(model, b"".join(frame_packet(f, n) for n, f in enumerate(frames)))
+
+
+@pytest.mark.parametrize("source", ["bundled real frame", "synthetic"])
+def test_colour_frames_give_the_records_of_opencv_gray(model, source):
+    """Colour packets whose channels differ (the real frame, tinted synthetic frames with
+    squares of the sky's gray but another hue): the records the golden device gives for
+    OpenCV's gray of them, so the gateware's weights are checked against OpenCV, not golden."""
+    if source == "synthetic":
+        frames = colour(moving_target(frames=6)[0])
+    else:
+        image = cv2.imread(str(ASSET), cv2.IMREAD_COLOR)
+        frames = [np.roll(image, (n // 2, n), axis=(0, 1)) for n in range(3)]
+    got = model.feed(b"".join(frame_packet(f, n) for n, f in enumerate(frames)))
+    want = Device().feed(b"".join(frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
+                                  for n, f in enumerate(frames)))
+    difference = first_difference(want, got)
+    assert difference is None, difference
 
 
 @pytest.mark.skipif(not CLIPS.is_dir(), reason="no ../shared real data beside the checkout")
