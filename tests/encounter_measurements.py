@@ -47,3 +47,13 @@ def track(kind, frames, fps=10.0, **prior):
             filter_.predict(1 / fps, a_own)
             filter_.update(*z)
         yield t, filter_.estimate, truth
+
+
+def true_cpa_time(name, step=0.01):
+    """When the encounter's own and intruder trajectories come closest (s), by searching them at
+    ``step`` intervals: the truth for estimated times to closest approach, independent of the
+    closed form in :func:`lanner.golden.risk.closest_approach`."""
+    encounter = ENCOUNTERS[name]
+    times = np.arange(0.0, 120.0, step)
+    separation = [np.linalg.norm(np.subtract(*encounter.state(t)[:2])) for t in times]
+    return float(times[int(np.argmin(separation))])

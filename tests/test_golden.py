@@ -287,8 +287,9 @@ def test_centroid_gate_counts_only_inside():
         image = random_binary(rng, random_shape(rng))
         gx, gy = (int(v) for v in rng.integers(-5, 20, 2))
         gw, gh = (int(v) for v in rng.integers(0, 30, 2))
-        inside = np.zeros_like(image)
-        inside[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = True
+        # Pixel by pixel, as the docstring states it (x <= j < x + w, y <= i < y + h).
+        rows, cols = np.indices(image.shape)
+        inside = (cols >= gx) & (cols < gx + gw) & (rows >= gy) & (rows < gy + gh)
         assert golden.centroid(image, (gx, gy, gw, gh)) == golden.centroid(image & inside)
 
 

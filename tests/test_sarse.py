@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from encounter_measurements import CAMERA, measurements, track
+from encounter_measurements import CAMERA, measurements, track, true_cpa_time
 from lanner.golden.risk import AlertRule, assess, closest_approach
 from lanner.golden.sarse import EKF, UKF, CameraModel, Prior, direction, subtended_angle
 
@@ -39,12 +39,17 @@ def test_body_mounted_camera_follows_attitude():
 @pytest.mark.parametrize("name, start", [("head-on", 15.0), ("crossing", 15.0)])
 def test_time_to_closest_approach(kind, name, start):
     # From 1.3-1.5 km (6-7 px wingspan, measured to 1 px) at 10 frames/s: within 10 % from 10 s
-    # after track start on (the 5 s is not reached at this noise: docs/sarse.md).
-    for t, est, truth in track(kind, measurements(name, start=start, seed=3)):
-        tcpa, _ = closest_approach(truth[:3], truth[3:6])
-        if t >= start + 10 and tcpa > 1:
+    # after track start on (the 5 s is not reached at this noise: docs/sarse.md). The
+    # truth is when the encounter's trajectories come closest, found by search, not by the
+    # closed form under test.
+    cpa = true_cpa_time(name)
+    checked = 0
+    for t, est, _ in track(kind, measurements(name, start=start, seed=3)):
+        if t >= start + 10 and cpa - t > 1:
             estimated = assess(est.x, est.P).tcpa_s
-            assert abs(estimated / tcpa - 1) < 0.10, (t, estimated, tcpa)
+            assert abs(estimated / (cpa - t) - 1) < 0.10, (t, estimated, cpa - t)
+            checked += 1
+    assert checked >= 20, f"only {checked} frames checked"
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -83,9 +88,16 @@ def test_filter_is_consistent(kind, name):
 @pytest.mark.parametrize("kind", KINDS)
 def test_no_parallax_keeps_the_covariance_healthy(kind):
     # A collision course with no manoeuvre: range unobservable for 25 s.
-    for _, est, _ in track(kind, measurements("head-on", seconds=25.0)):
-        assert np.allclose(est.P, est.P.T)
+    # Without parallax the range is known only as well as the wingspan: once the first second
+    # has passed, their relative standard deviations agree within 25 %, and P stays positive
+    # definite.
+    for t, est, _ in track(kind, measurements("head-on", seconds=25.0)):
         assert np.linalg.eigvalsh(est.P).min() > 0
+        line_of_sight = est.x[:3] / np.linalg.norm(est.x[:3])
+        range_std = np.sqrt(line_of_sight @ est.P[:3, :3] @ line_of_sight) / est.range_m
+        wingspan_std = np.sqrt(est.P[6, 6]) / est.x[6]
+        if t >= 1:
+            assert 0.8 < range_std / wingspan_std < 1.25, (t, range_std, wingspan_std)
 
 
 @pytest.mark.parametrize("kind", KINDS)
