@@ -42,10 +42,12 @@ def test_report_flags_missed_timing_and_budget():
     assert "budget" not in parse_nextpnr_report(REPORT)
 
 
-@pytest.mark.parametrize("broken", [{}, {"utilization": {}, "fmax": {}},
-                                    {"utilization": [], "fmax": {"c": {"achieved": 1}}}])
-def test_unreadable_report_is_a_build_error(broken):
-    with pytest.raises(BuildError):
+@pytest.mark.parametrize("broken, message", [
+    ({}, r"not in the expected form \(KeyError\('utilization'\)\)"),
+    ({"utilization": {}, "fmax": {}}, "names no clock: the design has no clocked logic"),
+    ({"utilization": [], "fmax": {"c": {"achieved": 1}}}, r"not in the expected form \(Attr")])
+def test_unreadable_report_is_a_build_error(broken, message):
+    with pytest.raises(BuildError, match=message):
         parse_nextpnr_report(broken)
 
 

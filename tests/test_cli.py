@@ -83,9 +83,17 @@ def test_bench_prints_one_json_object(capsys):
     assert main(["bench", "--json", "--seconds", "0.1"]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["frame"] == {"width": 2200, "height": 1100}
-    assert figures["golden_frames_per_s"] > 0 and figures["opencv_frames_per_s"] > 0
-    assert figures["sim_mpix_per_s"] > 0 and figures["cocotb_mpix_per_s"] > 0
-    assert figures["sim_vs_cocotb"] > 1
+    # Every derived figure is its primary figures' ratio (2200 × 1100 = 2.42 Mpixel a frame),
+    # and in one run the fast model outruns the cocotb testbench.
+    mpix = 2.42
+    for name in ("golden", "opencv"):
+        assert figures[f"{name}_mpix_per_s"] == pytest.approx(figures[f"{name}_frames_per_s"] * mpix)
+    assert figures["sim_frames_per_s"] == pytest.approx(figures["sim_mpix_per_s"] / mpix)
+    assert figures["golden_vs_opencv"] == pytest.approx(
+        figures["golden_frames_per_s"] / figures["opencv_frames_per_s"])
+    assert figures["sim_vs_cocotb"] == pytest.approx(
+        figures["sim_mpix_per_s"] / figures["cocotb_mpix_per_s"])
+    assert figures["sim_vs_cocotb"] > 1 and figures["cocotb_mpix_per_s"] > 0
 
 
 def test_paper_pipeline_baseline_finds_a_lone_target():

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from lanner.host.cli import main
+from encounter_measurements import true_cpa_time
 from synthetic import moving_target
 
 
@@ -39,6 +40,10 @@ def test_run_on_a_frame_folder(frame_folder, tmp_path):
     results = read_results(out)
     assert [r["frame"] for r in results] == list(range(8))
     # Frame 0 places the ROI, frames 1-3 confirm the track (3 of 4): reported from frame 3 on.
+    assert [(r["status"], r["measured"], r["detected"]) for r in results[:4]] == [
+        ("acquiring", False, False), ("tracking", True, False), ("tracking", True, False),
+        ("tracking", True, True)]
+    assert all(r["x"] is r["y"] is r["wing_px"] is r["bearing_deg"] is None for r in results[:3])
     for result, (x, y) in zip(results[3:], truth[3:]):
         assert result["detected"] and abs(result["x"] - x) < 1 and abs(result["y"] - y) < 1
         assert result["status"] == "tracking" and 9 <= result["wing_px"] <= 15
@@ -157,7 +162,13 @@ def test_run_on_a_scene_folder_adds_the_threat(tmp_path):
     results = read_results(out)
     assert len(results) == 30 and all("range_m" in r and "alert" in r for r in results)
     tracked = [r for r in results if r["range_m"] is not None]
-    assert tracked and all(r["tcpa_s"] >= 0 and r["miss_m"] >= 0 for r in tracked)
+    # Over the last five frames the threat is the truth's: a miss inside the alert radius and
+    # the time to the encounter's closest approach (found by searching its trajectories).
+    cpa, fps = true_cpa_time("crossing"), 1.2
+    assert len(tracked) >= 10 and tracked[-1]["frame"] == 29
+    for r in tracked[-5:]:
+        assert abs(r["tcpa_s"] / (cpa - r["frame"] / fps) - 1) < 0.2, r
+        assert r["miss_m"] < 152.4, r
     assert results[-1]["alert"], "a collision course must end in an alert"
     assert all(r["sky_rows"] < 256 for r in results)
 

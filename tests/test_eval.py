@@ -1,4 +1,4 @@
-"""``lanner eval``: the small suite runs and writes its report and plots (no targets asserted)."""
+"""``lanner eval``: the small suite's scores, report and plots; the scoring rules."""
 
 import json
 
@@ -11,16 +11,23 @@ def test_small_eval_writes_report_and_plots(tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     rendered = report["rendered"]["overall"]
     assert rendered["frames"] == 96 and rendered["visible_frames"] > 0
-    assert 0 <= rendered["false_alarms_per_frame"] <= 1
+    # Today's scores (detection 0.31, crossing/clear 0.54, no false alarm, centroid RMS 0.52 px,
+    # the crossing's first alert 27.6 s before closest approach), with some room.
+    assert rendered["detection_rate"] >= 0.25 and rendered["false_alarms_per_frame"] <= 0.01
+    assert rendered["centroid_rms_px"] <= 1.0
+    assert report["rendered"]["cases"]["crossing/clear"]["detection_rate"] >= 0.4
     assert set(report["rendered"]["cases"]) == {"head-on/clear", "head-on/medium",
                                                 "crossing/clear", "crossing/medium"}
     goals = report["targets"]
     assert {"rendered_detection_rate_wing_2px", "centroid_rms_px_at_1km"} <= set(goals)
-    assert all(isinstance(goal["met"], bool) for goal in goals.values())
+    for goal in goals.values():
+        value = goal["value"]
+        assert goal["met"] == (value is not None and (value <= goal["goal"] if goal["at_most"]
+                                                      else value >= goal["goal"])), goal
     assert (tmp_path / "detection_vs_range.png").stat().st_size > 0
     assert (tmp_path / "threat_vs_time.png").stat().st_size > 0
     threat = report["rendered"]["cases"]["crossing/clear"]["threat"]
-    assert threat["alert_expected"] and {"tracked_frames", "first_alert_tcpa_s"} <= set(threat)
+    assert threat["alert_expected"] and threat["first_alert_tcpa_s"] > 10
     assert (tmp_path / "misses.png").stat().st_size > 0 or (tmp_path / "hits.png").stat().st_size > 0
 
 
