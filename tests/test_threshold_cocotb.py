@@ -47,7 +47,7 @@ def test_threshold_cocotb_near_ties(threshold_build, build_root):
     rng = np.random.default_rng(k)
     cases = []
     for window, c in {(k, 5), (3, -2)}:
-        frames = near_tie_frames(rng, [(9, 13), (17, 33)], window, c)
+        frames = near_tie_frames(rng, [(9, 13), (17, 33), (40, 60)], window, c)
         cases.append({"frames": [f.tolist() for f, _ in frames], "c": c,
                       "polarity": int(Polarity.BOTH), "window": window})
     runner.run(build, MODULE, "given_frames", _config(k, max_width, cases=cases),
