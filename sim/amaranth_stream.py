@@ -25,12 +25,17 @@ async def send(ctx, stream, layout, beats, rng, gap=0.0, domain="sync"):
 
 
 async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000, domain="sync"):
-    """Collect up to ``count`` beats from ``stream``, refusing each cycle with probability ``gap``.
+    """Collect ``count`` beats from ``stream``, refusing each cycle with probability ``gap``;
+    then watch for surplus beats.
 
     Stops early after ``idle_limit`` cycles without a transfer, so a stuck kernel fails its check
-    instead of hanging the test.
+    instead of hanging the test. After the ``count``-th beat it keeps ``ready`` high for as long
+    again as the longest wait for a beat so far (at least 16 cycles, at most ``idle_limit``):
+    beats that come then are surplus and are returned too (up to 16 of them), so that the checkers
+    (:func:`~lanner.sim.frames.check_beats`, :func:`~lanner.sim.frames.check_records`) report
+    them instead of the test passing on the first ``count``.
     """
-    beats, idle = [], 0
+    beats, idle, longest = [], 0, 0
     while len(beats) < count and idle < idle_limit:
         ready = rng.random() >= gap
         ctx.set(stream.ready, ready)
@@ -38,9 +43,21 @@ async def receive(ctx, stream, layout, count, rng, gap=0.0, idle_limit=10_000, d
                                                               Value.cast(stream.payload))
         if ready and valid:
             beats.append(unpack(layout, payload))
-            idle = 0
+            longest, idle = max(longest, idle), 0
         else:
             idle += 1
+    if len(beats) == count:
+        ctx.set(stream.ready, 1)
+        watch = min(max(longest + 1, 16), idle_limit)
+        idle = 0
+        while idle < watch and len(beats) < count + 16:
+            _, _, valid, payload = await ctx.tick(domain).sample(stream.valid,
+                                                                  Value.cast(stream.payload))
+            if valid:
+                beats.append(unpack(layout, payload))
+                idle = 0
+            else:
+                idle += 1
     ctx.set(stream.ready, 0)
     return beats
 

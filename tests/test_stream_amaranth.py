@@ -30,6 +30,16 @@ def test_register_keeps_every_beat(seed, gaps):
     assert got == sent
 
 
+@pytest.mark.parametrize("gaps", [(0.0, 0.0), (0.6, 0.3)])
+def test_surplus_beats_after_the_expected_count_are_returned(gaps):
+    """A kernel that sends more than the test expects: ``receive`` returns the surplus, so the
+    checker fails, instead of stopping at the expected count."""
+    sent = beats(30, 5)
+    got = run_stream_kernel(lambda: Register(LAYOUT), sent, in_layout=LAYOUT, out_layout=LAYOUT,
+                            count=len(sent) - 2, seed=5, gaps=gaps)
+    assert got == sent
+
+
 def test_register_takes_a_beat_per_cycle():
     dut = Register(LAYOUT)
     cycles = []
