@@ -92,6 +92,33 @@ def test_blobs_random(seed):
     check_records([expected(f, g, *p) for f, g, p in zip(frames, gates, params)], records)
 
 
+def test_blobs_limits_at_their_bounds():
+    """A blob of exactly blob_min pixels, or exactly blob_max wide or tall, is a candidate; one
+    pixel beyond is not."""
+    def bar(length, wide=True):
+        frame = np.zeros((10, 12), bool)
+        if wide:
+            frame[4, 1:1 + length] = True
+        else:
+            frame[0:length, 6] = True
+        return frame
+    frames = [bar(4), bar(3), bar(8), bar(9), bar(8, False), bar(9, False)]
+    params = [(96, 4), (96, 4), (8, 1), (8, 1), (8, 1), (8, 1)]
+    records = run(frames, [None] * len(frames), params, seed=2)
+    want = [expected(f, None, *p) for f, p in zip(frames, params)]
+    assert [w["count"] for w in want] == [4, 0, 8, 0, 8, 0]
+    check_records(want, records)
+
+
+def test_blobs_gate_edges():
+    """A full frame under gates inside it: the one blob is the gate's area, so an edge off by
+    one changes it."""
+    gates = [(2, 3, 5, 4), (0, 0, 1, 1), (11, 8, 1, 1), (-1, -1, 3, 3), (4, 1, 7, 8)]
+    frames = [np.ones((9, 12), bool)] * len(gates)
+    records = run(frames, gates, [(96, 1)] * len(gates), seed=3)
+    check_records([expected(f, g, 96, 1) for f, g in zip(frames, gates)], records)
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_sky_limit(seed):
     rng = np.random.default_rng(seed)
@@ -102,6 +129,11 @@ def test_sky_limit(seed):
         frame[int(rng.integers(0, shape[0])):] |= rng.random((1, shape[1])) < rng.random()
         frames.append(frame)
     densities = [int(v) for v in rng.integers(0, 30, len(frames))]
+    # A row of exactly width // density pixels is dense, one pixel fewer is not.
+    edge = np.zeros((6, 40), bool)
+    edge[2, :3] = edge[4, :4] = True
+    frames += [edge, edge]
+    densities += [10, 13]
 
     def setup(ctx, dut, n):
         ctx.set(dut.density, densities[n])

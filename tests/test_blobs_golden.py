@@ -77,6 +77,18 @@ def test_select_largest_fitting_blob():
     assert select([], max_side=32, min_count=1) is None
 
 
+def test_select_limits_at_their_bounds():
+    """At least blob_min pixels, and a box no wider or taller than blob_max (docs/system.md
+    step 5): a blob exactly at a limit is a candidate, one pixel beyond it is not."""
+    def bar(count, wide=True):
+        return Moments(count, 0, 0, 0, count - 1 if wide else 0, 0, 0 if wide else count - 1)
+    assert select([bar(4)], max_side=8, min_count=4) == bar(4)
+    assert select([bar(3)], max_side=8, min_count=4) is None
+    for wide in (True, False):
+        assert select([bar(8, wide)], max_side=8, min_count=1) == bar(8, wide)
+        assert select([bar(9, wide)], max_side=8, min_count=1) is None
+
+
 def test_select_ties_are_independent_of_order():
     a, b = _m(6, 10, 3, 3), _m(6, 2, 7, 3)
     assert select([a, b], 8, 1) == select([b, a], 8, 1) == a      # the higher one wins
@@ -145,6 +157,10 @@ def test_sky_limit_is_the_first_dense_row():
     counts = ndi.sum_labels(image, np.arange(50)[:, None].repeat(200, 1), np.arange(50))
     expected = next(y for y, n in enumerate(counts) if n >= 10)
     assert sky_limit(image, 20) == expected
+    # A row of exactly width // density pixels is dense, one pixel fewer is not.
+    edge = np.zeros((6, 40), bool)
+    edge[2, :3] = edge[4, :4] = True
+    assert sky_limit(edge, 10) == 4 and sky_limit(edge, 13) == 2
     assert sky_limit(np.zeros((7, 9), bool), 20) == 7
     with pytest.raises(ValueError, match="density must be a positive integer"):
         sky_limit(image, 0)

@@ -38,6 +38,16 @@ def test_centroid_amaranth(lanes, seed):
     check_records([golden.centroid(f, g)._asdict() for f, g in zip(frames, gates)], records)
 
 
+@pytest.mark.parametrize("lanes", [1, 2, 4])
+def test_centroid_amaranth_gate_edges(lanes):
+    """Full frames and gates inside them (and one pixel past a corner, and empty): a pixel on
+    each side of every gate edge is set, so an edge off by one changes the count."""
+    frame = np.ones((9, 12), bool)
+    gates = [(2, 3, 5, 4), (0, 0, 1, 1), (11, 8, 1, 1), (-1, -1, 3, 3), (3, 2, 0, 5), (4, 1, 7, 8)]
+    records = run([frame] * len(gates), gates, lanes=lanes, seed=lanes)
+    check_records([golden.centroid(frame, g)._asdict() for g in gates], records)
+
+
 @pytest.mark.parametrize("shape", [(1, 4096), (4096, 1)])
 def test_centroid_amaranth_full_size_sums(shape):
     """All-ones first line and first column of a 4096 × 4096 build: the largest Σx and Σy."""

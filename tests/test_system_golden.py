@@ -103,6 +103,24 @@ def test_oversized_silhouette_is_no_measurement():
     assert not record.measured and record.flags & Flags.REJECTED
 
 
+def test_rejection_at_the_blob_max_bound():
+    """A silhouette whose box side (xmax - xmin or ymax - ymin) reaches blob_max is rejected;
+    with blob_max one larger it is measured."""
+    frames, truth = moving_target(frames=3, speed=(0.0, 0.0))
+    x, y = truth[0]
+    for frame in frames:
+        frame[y, x + 5:x + 7] = 140     # seen by the ROI thresholds (c_r 8), not by b1 (c_g 20)
+    record = run(frames)[1]
+    s, blob = record.silhouette, record.blob
+    side = max(s.xmax - s.xmin, s.ymax - s.ymin)
+    # The acquisition blob (the cross in b1) must fit either way, for the ROI to be placed.
+    # (record.blob is frame 1's own blob, as frame 0's: the target stands still.)
+    assert record.measured and max(blob.xmax - blob.xmin, blob.ymax - blob.ymin) < side
+    assert run(frames, Config(blob_max=side + 1))[1].measured
+    bound = run(frames, Config(blob_max=side))[1]
+    assert not bound.measured and bound.flags & Flags.REJECTED
+
+
 def test_an_unconfirmed_track_reports_nothing():
     frames, _ = moving_target(frames=12, hidden={2, 4, 6, 8, 10})
     records = run(frames, Config(confirm_n=3, confirm_m=3))
