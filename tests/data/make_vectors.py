@@ -314,8 +314,11 @@ def sky_frame(rng, shape, level=160):
 
 
 def cross(image, x, y, value=90, half=4):
+    """A cross, ``2·half + 1`` wide, with a tail pixel below its left end: not symmetric, so
+    that its centroid has a fraction (and rounding it differs from truncating it)."""
     image[y, x - half:x + half + 1] = value
     image[y - 1:y + 2, x] = value
+    image[y + 1, x - half] = value
 
 
 def tint(gray, rng):
