@@ -87,7 +87,8 @@ def test_bench_prints_one_json_object(capsys):
     # and in one run the fast model outruns the cocotb testbench.
     mpix = 2.42
     for name in ("golden", "opencv"):
-        assert figures[f"{name}_mpix_per_s"] == pytest.approx(figures[f"{name}_frames_per_s"] * mpix)
+        frames_per_s = figures[f"{name}_frames_per_s"]
+        assert figures[f"{name}_mpix_per_s"] == pytest.approx(frames_per_s * mpix)
     assert figures["sim_frames_per_s"] == pytest.approx(figures["sim_mpix_per_s"] / mpix)
     assert figures["golden_vs_opencv"] == pytest.approx(
         figures["golden_frames_per_s"] / figures["opencv_frames_per_s"])

@@ -130,8 +130,8 @@ def test_threshold_near_ties(k, c):
         got = golden.adaptive_threshold(frame, k, c, Polarity.BOTH)
         assert np.array_equal(got, opencv_threshold(frame, k, c, Polarity.BOTH))
         for y, x, bright, d in ties:
-            one = golden.adaptive_threshold(frame, k, c, Polarity.BRIGHT if bright else Polarity.DARK)
-            assert one[y, x] == (d <= 0), (y, x, bright, d)
+            test = Polarity.BRIGHT if bright else Polarity.DARK
+            assert golden.adaptive_threshold(frame, k, c, test)[y, x] == (d <= 0), (y, x, bright, d)
 
 
 def test_threshold_flat_image_marks_by_sign_of_c():
