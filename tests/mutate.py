@@ -13,8 +13,8 @@ back. Unmutated, those tests must pass first (else the check stops): a mutant co
 only when its tests pass without it and fail with it (pytest's exit 1, or 2 when the mutant
 breaks collection). A mutant whose text is not found exactly once stops the check before
 anything runs. The copy has no ``../shared`` beside it, so what catches a mutant is what a
-clean clone has. Gateware builds a mutant adds to the user's cache (the fast model, cocotb
-builds of the top) are removed after it.
+clean clone has. The runs have a cache folder of their own (:func:`private_cache`): a
+mutant's gateware builds (the fast model) never enter the user's cache.
 
 Prints one Markdown table row per mutant (the one in ``docs/testbenches.md``) and exits 1 when a
 mutant of :data:`~mutants.MUTANTS` survives or one of :data:`~mutants.EQUIVALENT` is caught.
@@ -60,24 +60,28 @@ def copy_checkout(root):
     return repo, root / "site"
 
 
-def _cached_builds():
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "lanner"
-    return {path for kind in ("fast", "cocotb") for path in (base / kind).glob("*")}
+def private_cache(root):
+    """A cache folder of the check's own (``XDG_CACHE_HOME`` of its runs): the user's finished
+    fast models are linked in, so the unmutated gateware is not built again, while what a
+    mutant builds stays in here and goes with the temporary folder. The user's cache, which
+    other checkouts share, is never written."""
+    shared = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "lanner" / "fast"
+    cache = root / "cache"
+    (cache / "lanner" / "fast").mkdir(parents=True)
+    for entry in shared.glob("*"):
+        if any(entry.glob("lib*.so")):
+            (cache / "lanner" / "fast" / entry.name).symlink_to(entry, target_is_directory=True)
+    return cache
 
 
-def run_tests(repo, site, tests, keep_builds=True):
+def run_tests(repo, site, cache, tests):
     """pytest's exit status for ``tests`` in the copy, and the seconds taken."""
-    env = dict(os.environ, PYTHONPATH=str(site))
-    before = _cached_builds()
+    env = dict(os.environ, PYTHONPATH=str(site), XDG_CACHE_HOME=str(cache))
     started = time.monotonic()
     result = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-n", "0",
                              "-p", "no:cacheprovider", *tests], cwd=repo, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    seconds = time.monotonic() - started
-    if not keep_builds:
-        for path in _cached_builds() - before:
-            shutil.rmtree(path, ignore_errors=True)
-    return result.returncode, seconds
+    return result.returncode, time.monotonic() - started
 
 
 def check_copy_imports(repo, site):
@@ -105,9 +109,10 @@ def main(argv=None):
         return 0
     with tempfile.TemporaryDirectory(prefix="lanner-mutate-") as temp:
         repo, site = copy_checkout(Path(temp))
+        cache = private_cache(Path(temp))
         check_copy_imports(repo, site)
         for tests in dict.fromkeys(m.tests for m, _ in chosen):
-            status, seconds = run_tests(repo, site, tests)
+            status, seconds = run_tests(repo, site, cache, tests)
             print(f"unmutated {' '.join(tests)}: exit {status} ({seconds:.0f} s)", file=sys.stderr)
             if status != 0:
                 sys.exit(f"mutate: {' '.join(tests)} fail without a mutant (exit {status})")
@@ -118,7 +123,7 @@ def main(argv=None):
             original = path.read_text()
             path.write_text(original.replace(mutant.old, mutant.new))
             try:
-                status, seconds = run_tests(repo, site, mutant.tests, keep_builds=False)
+                status, seconds = run_tests(repo, site, cache, mutant.tests)
             finally:
                 path.write_text(original)
             caught = status in (1, 2)
