@@ -8,9 +8,22 @@ Scoring rules (``docs/eval.md``):
   loose, never IoU); any other detection is a false alarm.
 * AOT frames (downscaled): every detection outside the approximate boxes is a false alarm; the
   boxes are not ground truth, so no detection rate is reported.
+* AOT flights with their ground truth: AOT's own matching rule (:mod:`lanner.host.metrics`).
+
+Each data set's work comes as independent units, one per frame sequence (``*_units`` lists them,
+``render_case``, ``halmstad_clip`` and ``aot_flight`` run one), merged in the units' order
+(``merge_*``), so that :mod:`lanner.host.engine` can run them anywhere; ``evaluate_*`` run them
+here, one after another.
+
+Each runs the golden system of a :class:`~lanner.golden.build.Build` (a board's, ``lanner eval
+--board``): its default configuration and ROI, on frames it takes. A suite rendered larger than
+the build is rendered at the build's frame size instead, same field of view (:func:`suite_camera`);
+real frames larger than the build are shrunk by the least integer factor that fits (area
+average, as ``lanner run --downscale``). Units carry the build as plain values
+(:func:`build_values`), so that their fingerprints and workers see it.
 """
 
-import csv
+import itertools
 import json
 import math
 from pathlib import Path
@@ -18,14 +31,19 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..golden.build import DEFAULT_BUILD, Build, config_from_values, config_values
 from ..golden.risk import AlertRule, closest_approach
 from ..golden.sarse import CameraModel
 from ..golden.system import System
+from .datasets import (aot_flights, check_aot_frames, halmstad_clips, open_clip, read_aot_frame,
+                       read_labels)
 from .estimate import ThreatEstimator, ownship_of
-from .scene import ENCOUNTERS, WINGSPAN, Camera, render_sequence
+from .metrics import aot_match, detection_box
+from .scene import CLOUDS, ENCOUNTERS, WINGSPAN, Camera, render_sequence
 
-__all__ = ["SUITES", "WING_BINS", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
-           "targets", "write_report"]
+__all__ = ["SUITES", "WING_BINS", "suite_camera", "build_values", "evaluate_rendered", "evaluate_halmstad", "evaluate_aot",
+           "targets", "write_report", "rendered_units", "render_case", "merge_rendered",
+           "halmstad_units", "halmstad_clip", "merge_clips", "aot_units", "aot_flight"]
 
 WING_BINS = [(0, 2), (2, 3), (3, 5), (5, 10), (10, 20), (20, math.inf)]
 SUITES = {
@@ -33,6 +51,38 @@ SUITES = {
     "small": (["head-on", "crossing"], ["clear", "medium"], Camera(512, 256, 60.0), 24),
     "full": (sorted(ENCOUNTERS), ["clear", "low", "medium", "high"], Camera(1024, 512, 60.0), 90),
 }
+
+
+def suite_camera(suite, build=DEFAULT_BUILD):
+    """The suite's camera, or one of the same field of view and aspect shrunk to the build's
+    largest frame (even sizes)."""
+    camera = SUITES[suite][2]
+    scale = min(1.0, build.max_width / camera.width, build.max_height / camera.height)
+    if scale == 1.0:
+        return camera
+    return Camera(int(camera.width * scale) // 2 * 2, int(camera.height * scale) // 2 * 2,
+                  camera.hfov, camera.mount)
+
+
+def build_values(build=DEFAULT_BUILD):
+    """``build`` as a unit's keyword argument: its sizes and its flat default configuration."""
+    return {"sizes": build.sizes(), "config": config_values(build.config)}
+
+
+def _system(values):
+    """The golden system of a build given by :func:`build_values` (None: the default build)."""
+    build = DEFAULT_BUILD if values is None else Build(
+        **values["sizes"], config=config_from_values(values["config"]))
+    return System(build.config, build.max_roi), build
+
+
+def _fit(image, build):
+    """``image`` shrunk by the least integer factor that fits ``build`` (area average)."""
+    height, width = image.shape[:2]
+    factor = max(-(-width // build.max_width), -(-height // build.max_height))
+    if factor == 1:
+        return image
+    return cv2.resize(image, (width // factor, height // factor), interpolation=cv2.INTER_AREA)
 
 
 def _bin_name(low, high):
@@ -76,33 +126,63 @@ def _detection_range(frames, bin_m=250.0):
     return farthest
 
 
-def evaluate_rendered(suite="small", seed=0):
-    """Render the suite's encounters, run the golden system, score every frame."""
-    encounters, clouds, camera, count = SUITES[suite]
-    per_frame, cases = [], {}
-    for name in encounters:
-        for level in clouds:
-            system = System()
-            fps = count / 27.0
-            threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
-            frames = []
-            # A sweep from the encounter's start to about 300 m, whatever the closing speed.
-            for n, (image, truth) in enumerate(render_sequence(
-                    ENCOUNTERS[name], camera, frames=count, fps=fps, clouds=level, seed=seed)):
-                # The horizon row and the own ship's motion stand for what the INS reports.
-                record = system.step(image, truth["horizon_row"]).as_json()
-                estimate = threat.step(record, ownship_of(truth))
-                frame = _score_rendered(record, truth, name, level)
-                frame["threat"] = _score_threat(estimate, truth)
-                if truth["visible"]:
-                    frame["crop"] = _crop(image, truth["x"], truth["y"])
-                frames.append(frame)
-            cases[f"{name}/{level}"] = _summary(frames, camera.focal) | {
-                "threat": _threat_summary(frames)}
-            per_frame += frames
+def rendered_units(suite="small", seed=0, build=DEFAULT_BUILD):
+    """The suite's independent units, one per encounter and cloud level, as ``build`` runs
+    them: (case name, keyword arguments of :func:`render_case`)."""
+    encounters, clouds, _, count = SUITES[suite]
+    camera = suite_camera(suite, build)
+    return [(f"{name}/{level}", {"encounter": name, "clouds": level, "width": camera.width,
+                                 "height": camera.height, "hfov": camera.hfov, "count": count,
+                                 "seed": seed, "build": build_values(build)})
+            for name in encounters for level in clouds]
+
+
+def render_case(encounter, clouds, width, height, hfov, count, seed, build=None, crops=32):
+    """One encounter in one cloud level, rendered, run through the golden system of ``build``
+    (:func:`build_values`) and scored frame by frame: ``{"fps", "frames"}``. Only the first
+    ``crops`` hits and misses keep a crop (the report's montages show no more)."""
+    name, level, camera = encounter, clouds, Camera(width, height, hfov)
+    system, _ = _system(build)
+    fps = count / 27.0
+    threat = ThreatEstimator(CameraModel(camera.width, camera.height, camera.hfov), fps)
+    frames, kept = [], {True: 0, False: 0}
+    # A sweep from the encounter's start to about 300 m, whatever the closing speed.
+    for n, (image, truth) in enumerate(render_sequence(
+            ENCOUNTERS[name], camera, frames=count, fps=fps, clouds=level, seed=seed)):
+        # The horizon row and the own ship's motion stand for what the INS reports.
+        record = system.step(image, truth["horizon_row"]).as_json()
+        estimate = threat.step(record, ownship_of(truth))
+        frame = _score_rendered(record, truth, name, level)
+        frame["threat"] = _score_threat(estimate, truth)
+        if truth["visible"] and kept[frame["hit"]] < crops:
+            frame["crop"] = _crop(image, truth["x"], truth["y"])
+            kept[frame["hit"]] += 1
+        frames.append(frame)
+    return {"fps": fps, "frames": frames}
+
+
+def merge_rendered(suite, cases, build=DEFAULT_BUILD):
+    """The suite's report and frames from its cases' :func:`render_case` results
+    ({case name: result}, in the order of :func:`rendered_units`)."""
+    camera = suite_camera(suite, build)
+    per_frame, summaries = [], {}
+    for case, result in cases.items():
+        frames = result["frames"]
+        for frame in frames:
+            if "crop" in frame:
+                frame["crop"] = np.asarray(frame["crop"], np.uint8)
+        summaries[case] = _summary(frames, camera.focal) | {"threat": _threat_summary(frames)}
+        per_frame += frames
     return {"suite": suite, "camera": {"width": camera.width, "height": camera.height,
                                        "hfov": camera.hfov},
-            "overall": _summary(per_frame, camera.focal), "cases": cases}, per_frame
+            "overall": _summary(per_frame, camera.focal), "cases": summaries}, per_frame
+
+
+def evaluate_rendered(suite="small", seed=0, build=DEFAULT_BUILD):
+    """Render the suite's encounters, run the golden system of ``build``, score every frame
+    (here, serially)."""
+    return merge_rendered(suite, {case: render_case(**kwargs)
+                                  for case, kwargs in rendered_units(suite, seed, build)}, build)
 
 
 def _score_threat(estimate, truth):
@@ -154,24 +234,37 @@ def _crop(image, x, y, half=16):
     return padded[y - half:y + half, x - half:x + half]
 
 
-def _montage(crops, path, columns=8, scale=3):
-    if not crops:
+def _tile_label(frame):
+    """The two lines under a montage tile: the case, and the frame with its range."""
+    range_text = f", {frame['range_m'] / 1000:.2f} km" if frame.get("range_m") is not None else ""
+    return f"{frame['encounter']}/{frame['clouds']}", f"frame {frame['frame']}{range_text}"
+
+
+def _montage(frames, path, columns=8, scale=4):
+    """The crops of ``frames`` side by side, each labelled with its case, frame and range."""
+    if not frames:
         return
-    rows = -(-len(crops) // columns)
-    size = crops[0].shape[0]
-    sheet = np.full((rows * (size + 2), columns * (size + 2)), 255, np.uint8)
-    for n, crop in enumerate(crops):
+    rows = -(-len(frames) // columns)
+    size = frames[0]["crop"].shape[0] * scale
+    band, gap = 26, 4                       # label lines under each tile, px
+    tile_w, tile_h = size + gap, size + band + gap
+    sheet = np.full((rows * tile_h, columns * tile_w), 255, np.uint8)
+    for n, frame in enumerate(frames):
         r, c = divmod(n, columns)
-        sheet[r * (size + 2):r * (size + 2) + size, c * (size + 2):c * (size + 2) + size] = crop
-    cv2.imwrite(str(path), cv2.resize(sheet, None, fx=scale, fy=scale,
-                                      interpolation=cv2.INTER_NEAREST))
+        x, y = c * tile_w, r * tile_h
+        sheet[y:y + size, x:x + size] = cv2.resize(frame["crop"], None, fx=scale, fy=scale,
+                                                   interpolation=cv2.INTER_NEAREST)
+        for line, text in enumerate(_tile_label(frame)):
+            cv2.putText(sheet, text, (x + 1, y + size + 10 + 11 * line), cv2.FONT_HERSHEY_PLAIN,
+                        0.75, 0, 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), sheet)
 
 
 def _score_rendered(record, truth, encounter, clouds):
     frame = {"encounter": encounter, "clouds": clouds, "frame": truth["frame"],
              "range_m": truth["range_m"], "wing_px": truth["wing_px"] if truth["visible"] else None,
              "hit": False, "false_alarm": False, "x": record["x"], "y": record["y"],
-             "truth_x": truth["x"], "truth_y": truth["y"]}
+             "truth_x": truth["x"], "truth_y": truth["y"], "status": record["status"]}
     if record["detected"]:
         if truth["visible"]:
             error = math.hypot(record["x"] - truth["x"], record["y"] - truth["y"])
@@ -182,39 +275,89 @@ def _score_rendered(record, truth, encounter, clouds):
     return frame
 
 
-def _labels(path):
-    boxes = {}
-    with open(path) as file:
-        for row in csv.DictReader(file):
-            boxes.setdefault(int(row["frame"]), []).append(
-                tuple(float(row[k]) for k in ("x", "y", "width", "height")))
-    return boxes
+def halmstad_units(clips_dir, limit=None, frames_per_clip=None, pattern="V_AIRPLANE_*.mp4",
+                   build=DEFAULT_BUILD):
+    """The clips of a Halmstad folder (a path or fsspec URL) as independent units: (clip name,
+    keyword arguments of :func:`halmstad_clip`)."""
+    return [(clip.name, {"video": clip.video, "labels": clip.labels,
+                         "frames_per_clip": frames_per_clip, "build": build_values(build)})
+            for clip in halmstad_clips(clips_dir, pattern)[:limit]]
 
 
-def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None):
-    """Run the AIRPLANE clips of a Halmstad folder; score against the labelled boxes."""
-    clips = sorted(Path(clips_dir).glob("V_AIRPLANE_*.mp4"))[:limit]
-    per_frame, cases = [], {}
-    for clip in clips:
-        boxes = _labels(clip.with_name(clip.stem + "_LABELS.csv"))
-        capture = cv2.VideoCapture(str(clip))
-        system, frames, n = System(), [], 0
-        while frames_per_clip is None or n < frames_per_clip:
-            ok, image = capture.read()
-            if not ok:
-                break
-            record = system.step(image).as_json()
+def halmstad_clip(video, labels, frames_per_clip=None, build=None):
+    """One clip through the golden system of ``build`` (:func:`build_values`), each frame scored
+    against its labelled boxes: ``{"fps", "frames"}``;
+    :class:`~lanner.host.datasets.DatasetError` when a file is unusable."""
+    boxes = read_labels(labels)
+    name = video.rstrip("/").rsplit("/", 1)[-1].rsplit(".", 1)[0]
+    (system, build), frames = _system(build), []
+    with open_clip(video) as (fps, images):
+        fps = fps or 30.0           # Halmstad's rate, for a video that does not say
+        for n, image in enumerate(itertools.islice(images, frames_per_clip)):
+            scale = image.shape[1] / (shrunk := _fit(image, build)).shape[1]
+            record = system.step(shrunk).as_json()
+            if record["detected"]:
+                record["x"], record["y"] = record["x"] * scale, record["y"] * scale
             inside = record["detected"] and any(
                 x - 1 <= record["x"] <= x + w + 1 and y - 1 <= record["y"] <= y + h + 1
                 for x, y, w, h in boxes.get(n, []))
-            frames.append({"clip": clip.stem, "frame": n, "labelled": n in boxes,
+            frames.append({"clip": name, "frame": n, "labelled": n in boxes,
                            "wing_px": 1.0 if n in boxes else None, "range_m": None,
-                           "hit": bool(inside), "false_alarm": record["detected"] and not inside})
-            n += 1
-        capture.release()
-        cases[clip.stem] = _clip_summary(frames)
-        per_frame += frames
-    return {"clips": len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
+                           "hit": bool(inside), "false_alarm": record["detected"] and not inside,
+                           "status": record["status"]})
+    return {"fps": fps, "frames": frames}
+
+
+def merge_clips(clips, what="clips"):
+    """The report and frames from clips' (or flights') results ({name: ``{"fps", "frames"}``}):
+    per clip and overall, the labelled frames detected and the false alarms per frame."""
+    per_frame, cases = [], {}
+    for name, result in clips.items():
+        cases[name] = _clip_summary(result["frames"])
+        per_frame += result["frames"]
+    return {what: len(clips), "overall": _clip_summary(per_frame), "cases": cases}, per_frame
+
+
+def evaluate_halmstad(clips_dir, limit=None, frames_per_clip=None, build=DEFAULT_BUILD):
+    """Run the AIRPLANE clips of a Halmstad folder through the golden system of ``build``; score
+    against the labelled boxes (here, serially)."""
+    return merge_clips({name: halmstad_clip(**kwargs) for name, kwargs in
+                        halmstad_units(clips_dir, limit, frames_per_clip, build=build)})
+
+
+def aot_units(root, downscale=1, build=DEFAULT_BUILD):
+    """The flights of an AOT root (a path or fsspec URL) as independent units: (flight, keyword
+    arguments of :func:`aot_flight`)."""
+    return [(flight, {"root": str(root), "flight": flight, "fps": data["fps"],
+                      "frames": data["frames"], "downscale": downscale,
+                      "build": build_values(build)})
+            for flight, data in aot_flights(root).items()]
+
+
+def aot_flight(root, flight, fps, frames, downscale=1, build=None):
+    """One AOT flight's frames, in frame order, through the golden system of ``build``
+    (:func:`build_values`; frames still larger than it are shrunk to fit); each detection matched
+    to the frame's boxes under AOT's rule (:func:`~lanner.host.metrics.aot_match`):
+    ``{"fps", "frames"}``. A frame is labelled when it holds an object, a hit when one matches."""
+    check_aot_frames(root, flight, frames)
+    (system, build), scored = _system(build), []
+    for number, image, targets in frames:
+        gray = read_aot_frame(root, image)
+        height, width = gray.shape
+        if downscale > 1:
+            gray = cv2.resize(gray, (max(1, width // downscale), max(1, height // downscale)),
+                              interpolation=cv2.INTER_AREA)
+        gray = _fit(gray, build)
+        sx, sy = gray.shape[1] / width, gray.shape[0] / height
+        record = system.step(gray).as_json()
+        hits, false_alarm = aot_match(detection_box(record), [
+            (left * sx, top * sy, w * sx, h * sy) for _, (left, top, w, h), _, _ in targets])
+        scored.append({"flight": flight, "frame": number, "labelled": bool(targets),
+                       "hit": any(hits), "false_alarm": false_alarm, "status": record["status"],
+                       "x": record["x"], "y": record["y"],
+                       "targets": [{"id": name, "range_m": range_m, "hit": hit}
+                                   for (name, _, range_m, _), hit in zip(targets, hits)]})
+    return {"fps": fps, "frames": scored}
 
 
 def _clip_summary(frames):
@@ -224,8 +367,9 @@ def _clip_summary(frames):
             "false_alarms_per_frame": sum(f["false_alarm"] for f in frames) / max(len(frames), 1)}
 
 
-def evaluate_aot(aot_dir, downscale=6):
-    """False alarms on the AOT frames, downscaled (each frame as a sequence of one)."""
+def evaluate_aot(aot_dir, downscale=6, build=None):
+    """False alarms on the AOT frames, downscaled, through the golden system of ``build``
+    (:func:`build_values`; each frame as a sequence of two)."""
     aot_dir = Path(aot_dir)
     approx = json.loads((aot_dir / "approx_locations_NOT_GROUND_TRUTH.json").read_text())
     results = []
@@ -235,14 +379,16 @@ def evaluate_aot(aot_dir, downscale=6):
             continue
         small = cv2.resize(image, None, fx=1 / downscale, fy=1 / downscale,
                            interpolation=cv2.INTER_AREA)
-        system = System()
+        system, fitted = _system(build)
+        small = _fit(small, fitted)
         # Two frames: acquisition places the ROI from the first, the second is segmented.
         system.step(small)
         record = system.step(small).as_json()
         box = entry.get("approx_box")
         inside = False
         if record["detected"] and box:
-            x, y, w, h = (v / downscale for v in box)
+            scale = image.shape[1] / small.shape[1]
+            x, y, w, h = (v / scale for v in box)
             inside = x - 2 <= record["x"] <= x + w + 2 and y - 2 <= record["y"] <= y + h + 2
         results.append({"file": entry["file"], "false_alarm": record["detected"] and not inside})
     return {"frames": len(results), "downscale": downscale,
@@ -301,50 +447,81 @@ def write_report(out_dir, report, rendered_frames):
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out_dir / "report.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     if not rendered_frames:
         return
     visible = [f for f in rendered_frames if "crop" in f]
     # Crops around the rendered target: hits, and visible targets that were missed.
-    _montage([f["crop"] for f in visible if f["hit"]][:32], out_dir / "hits.png")
-    _montage([f["crop"] for f in visible if not f["hit"]][:32], out_dir / "misses.png")
+    _montage([f for f in visible if f["hit"]][:32], out_dir / "hits.png")
+    _montage([f for f in visible if not f["hit"]][:32], out_dir / "misses.png")
+    for figure, name in ((detection_figure(plt, rendered_frames), "detection_vs_range.png"),
+                         (threat_figure(plt, rendered_frames), "threat_vs_time.png")):
+        figure.savefig(out_dir / name, dpi=100)
+        plt.close(figure)
+
+
+def _cases(rendered_frames):
+    """(label, frames, style) per rendered case, in order: a colour per encounter and a line
+    style per cloud level, so that cases with equal curves stay visible over each other."""
+    cases = sorted({(f["encounter"], f["clouds"]) for f in rendered_frames})
+    encounters = sorted({encounter for encounter, _ in cases})
+    for encounter, clouds in cases:
+        level = CLOUDS.index(clouds) % 4
+        style = {"color": f"C{encounters.index(encounter) % 10}",
+                 "linestyle": ("-", "--", ":", "-.")[level], "marker": "o+x^"[level]}
+        yield (f"{encounter}/{clouds}",
+               [f for f in rendered_frames if (f["encounter"], f["clouds"]) == (encounter, clouds)],
+               style)
+
+
+def _finish(figure, title, axes):
+    """A title over the figure; each axes' legend naming only the cases drawn on it."""
+    figure.suptitle(title)
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def detection_figure(plt, rendered_frames):
+    """Detection rate (running over 5 frames) and centroid error of hits against range."""
     figure, (rate_axes, error_axes) = plt.subplots(1, 2, figsize=(11, 4))
-    for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
-        frames = sorted((f for f in rendered_frames if (f["encounter"], f["clouds"]) == case),
-                        key=lambda f: f["range_m"])
+    for label, frames, style in _cases(rendered_frames):
+        frames = sorted(frames, key=lambda f: f["range_m"])
         ranges = np.array([f["range_m"] for f in frames])
         hits = np.array([f["hit"] for f in frames], float)
         window = min(5, len(hits))
         rate_axes.plot(ranges, np.convolve(hits, np.ones(window) / window, mode="same"),
-                       label="/".join(case))
+                       label=label, color=style["color"], linestyle=style["linestyle"])
         hit_frames = [f for f in frames if f["hit"]]
-        error_axes.plot([f["range_m"] for f in hit_frames], [f["error_px"] for f in hit_frames],
-                        ".", label="/".join(case))
-    rate_axes.set(xlabel="range (m)", ylabel="detection rate (running, 5 frames)", ylim=(-0.05, 1.05))
-    error_axes.set(xlabel="range (m)", ylabel="centroid error of hits (px)")
-    rate_axes.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(out_dir / "detection_vs_range.png", dpi=100)
-    plt.close(figure)
-    _plot_threat(plt, out_dir, rendered_frames)
+        if hit_frames:
+            error_axes.plot([f["range_m"] for f in hit_frames],
+                            [f["error_px"] for f in hit_frames], label=label, linestyle="none",
+                            color=style["color"], marker=style["marker"], markersize=4)
+    rate_axes.set(title="Detection rate", xlabel="range (m)",
+                  ylabel="detection rate (running, 5 frames)", ylim=(-0.05, 1.05))
+    error_axes.set(title="Centroid error of hits", xlabel="range (m)", ylabel="error (px)")
+    return _finish(figure, "Rendered encounters: detection against range", (rate_axes, error_axes))
 
 
-def _plot_threat(plt, out_dir, rendered_frames):
-    """Range and time-to-CPA errors of the estimates over time, per encounter (clear sky)."""
+def threat_figure(plt, rendered_frames):
+    """Range and time-to-CPA errors of the estimates over time, per case; the errors reach
+    hundreds of per cent at a track's start, so the axes are linear to ±10 %, logarithmic
+    beyond, and hold all of it."""
     figure, (range_axes, tcpa_axes) = plt.subplots(1, 2, figsize=(11, 4))
-    for case in sorted({(f["encounter"], f["clouds"]) for f in rendered_frames}):
-        threat = [f["threat"] for f in rendered_frames if (f["encounter"], f["clouds"]) == case
-                  and f["threat"]["estimate"]["range_m"] is not None]
-        if not threat:
-            continue
-        t = [f["t"] for f in threat]
-        range_axes.plot(t, [100 * (f["estimate"]["range_m"] / f["range_m"] - 1) for f in threat],
-                        label="/".join(case))
-        tcpa_axes.plot(t, [100 * (f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1)
-                           if f["tcpa_s"] > 1 else np.nan for f in threat], label="/".join(case))
-    range_axes.set(xlabel="time (s)", ylabel="range error (%)", ylim=(-60, 60))
-    tcpa_axes.set(xlabel="time (s)", ylabel="time to closest approach error (%)", ylim=(-60, 60))
-    range_axes.legend(fontsize=7)
-    figure.tight_layout()
-    figure.savefig(out_dir / "threat_vs_time.png", dpi=100)
-    plt.close(figure)
+    for label, frames, style in _cases(rendered_frames):
+        threat = [f["threat"] for f in frames if f["threat"]["estimate"]["range_m"] is not None]
+        t = np.array([f["t"] for f in threat])
+        range_error = [100 * (f["estimate"]["range_m"] / f["range_m"] - 1) for f in threat]
+        tcpa_error = [100 * (f["estimate"]["tcpa_s"] / f["tcpa_s"] - 1) if f["tcpa_s"] > 1
+                      else np.nan for f in threat]
+        for axes, error in ((range_axes, range_error), (tcpa_axes, tcpa_error)):
+            if np.isfinite(error).any():
+                axes.plot(t, error, label=label, markersize=3, **style)
+    for axes, what in ((range_axes, "Range"), (tcpa_axes, "Time to closest approach")):
+        axes.set_yscale("symlog", linthresh=10)
+        axes.axhline(0, color="grey", linewidth=0.5)
+        axes.set(title=f"{what} error of the estimate", xlabel="time (s)", ylabel="error (%)")
+    return _finish(figure, "Rendered encounters: threat estimates against the truth",
+                   (range_axes, tcpa_axes))

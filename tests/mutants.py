@@ -28,6 +28,7 @@ KALMAN_GOLDEN = ("tests/test_vectors_golden.py", "tests/test_kalman_golden.py")
 SYSTEM_GOLDEN = ("tests/test_vectors_golden.py", "tests/test_system_golden.py",
                  "tests/test_top_golden.py")
 NEAR_TIES = ("tests/test_threshold_amaranth.py", "-k", "near_ties")
+FAST_GOLDEN = ("tests/test_fast_golden.py", "tests/test_vectors_golden.py")
 BLOB_TIES = ("tests/test_blobs_amaranth.py", "-k", "tie_breaks")
 
 MUTANTS = [
@@ -70,9 +71,21 @@ MUTANTS = [
            "seed = mask[i] & (state[i] | above[:-2] | above[1:-1] | above[2:])",
            "seed = mask[i] & (state[i] | above[1:-1])", ("tests/test_golden.py",)),
     Mutant("centroid gate: one row too many", "golden/centroid.py",
-           "inside[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = True",
-           "inside[max(gy, 0):max(gy + gh + 1, 0), max(gx, 0):max(gx + gw, 0)] = True",
+           "return slice(max(gy, 0), max(gy + gh, 0)), slice(max(gx, 0), max(gx + gw, 0))",
+           "return slice(max(gy, 0), max(gy + gh + 1, 0)), slice(max(gx, 0), max(gx + gw, 0))",
            ("tests/test_golden.py",)),
+    # --- golden: the fast twins the system runs (docs/system.md, Speed) -------------------------
+    Mutant("fast threshold: a difference of exactly c is no mark", "golden/threshold.py",
+           "        return excess >= c\n", "        return excess > c\n", FAST_GOLDEN),
+    Mutant("fast gray: R and B weights swapped", "golden/gray.py",
+           "cv2.cvtColor(_check_bgr(bgr), cv2.COLOR_BGR2GRAY)",
+           "cv2.cvtColor(_check_bgr(bgr), cv2.COLOR_RGB2GRAY)", FAST_GOLDEN),
+    Mutant("fast blob select: xmin tie-break reversed", "golden/blobs.py",
+           "-c.xmax, -c.ymax, -c.xmin, -c.ymin,", "-c.xmax, -c.ymax, c.xmin, -c.ymin,",
+           FAST_GOLDEN),
+    Mutant("fast blob select: ymin tie-break reversed", "golden/blobs.py",
+           "-c.xmax, -c.ymax, -c.xmin, -c.ymin,", "-c.xmax, -c.ymax, -c.xmin, c.ymin,",
+           FAST_GOLDEN),
     # --- golden: blob selection's tie-break key, field by field --------------------------------
     Mutant("blob select: count tie-break reversed (smallest first)", "golden/blobs.py",
            "return (m.count, -m.ymin, -m.xmin,", "return (-m.count, -m.ymin, -m.xmin,",
@@ -97,8 +110,11 @@ MUTANTS = [
            "confirm_n: int = 3", "confirm_n: int = 2", ("tests/test_defaults.py",)),
     Mutant("config: margin default 16 instead of 20", "golden/system.py",
            "margin: int = 20", "margin: int = 16", ("tests/test_defaults.py",)),
+    Mutant("boards: the Cynthion starts with k_r 5", "bitstream/boards.py",
+           "config=Config(k_g=7, k_r=7)", "config=Config(k_g=7, k_r=5)",
+           ("tests/test_defaults.py",)),
     Mutant("system: colour frames converted with R and B swapped", "golden/system.py",
-           "image = to_gray(image)", "image = to_gray(image[..., ::-1])", SYSTEM_GOLDEN),
+           "image = stages.gray(image)", "image = stages.gray(image[..., ::-1])", SYSTEM_GOLDEN),
     Mutant("system: centroid measurement truncated, not rounded", "golden/system.py",
            "x = (stored.x << F_POS) + _round_div(silhouette.sum_x << F_POS, n)",
            "x = (stored.x << F_POS) + (silhouette.sum_x << F_POS) // n", SYSTEM_GOLDEN),

@@ -39,8 +39,17 @@ def test_unknown_command_is_a_one_line_error():
 
 
 @pytest.mark.parametrize("args, message", [
-    (["run", "x.png", "--hfov", "0"], "argument --hfov: must be between 0 and 180 degrees, not '0'"),
-    (["run", "x.png", "--fps", "-3"], "argument --fps: must be a positive number, not '-3'"),
+    (["run", "x.png", "--hfov", "0"], "argument --hfov: must be between 0.001 and 179 degrees, not '0'"),
+    (["run", "x.png", "--hfov", "1e-300"],
+     "argument --hfov: must be between 0.001 and 179 degrees, not '1e-300'"),
+    (["run", "x.png", "--fps", "-3"],
+     "argument --fps: must be between 0.001 and 1000000 frames/s, not '-3'"),
+    (["run", "x.png", "--video", "out"],
+     "argument --video: must be a file name ending in .mp4, not 'out'"),
+    (["scene", "--seed", "-1"], "argument --seed: must be a non-negative integer, not '-1'"),
+    (["eval", "--seed", "-1"], "argument --seed: must be a non-negative integer, not '-1'"),
+    (["scene", "--fps", "1e-300"],
+     "argument --fps: must be between 0.001 and 1000000 frames/s, not '1e-300'"),
     (["scene", "--frames", "0"], "argument --frames: must be a positive integer, not '0'"),
     (["scene", "--width", "3x"], "argument --width: must be a positive integer, not '3x'"),
     (["bench", "--seconds", "nan"], "argument --seconds: must be a positive number, not 'nan'"),
@@ -50,7 +59,7 @@ def test_numbers_out_of_range_are_usage_errors(args, message, capsys):
     with pytest.raises(SystemExit) as exit:
         main(args)
     assert exit.value.code == 2
-    assert capsys.readouterr().err.splitlines()[-1] == f"lanner {args[0]}: error: {message}"
+    assert capsys.readouterr().err.splitlines() == [f"lanner {args[0]}: error: {message}"]
 
 
 @pytest.mark.parametrize("command", [
@@ -90,11 +99,16 @@ def test_bench_prints_one_json_object(capsys):
         frames_per_s = figures[f"{name}_frames_per_s"]
         assert figures[f"{name}_mpix_per_s"] == pytest.approx(frames_per_s * mpix)
     assert figures["sim_frames_per_s"] == pytest.approx(figures["sim_mpix_per_s"] / mpix)
-    assert figures["golden_vs_opencv"] == pytest.approx(
-        figures["golden_frames_per_s"] / figures["opencv_frames_per_s"])
+    for ratio, (over, under) in {"golden_vs_opencv": ("golden", "opencv"),
+                                 "golden_vs_opencv_bgr": ("golden_bgr", "opencv_bgr"),
+                                 "golden_vs_reference": ("golden", "reference"),
+                                 "eval_engine_vs_serial": ("eval_engine", "eval_serial")}.items():
+        assert figures[ratio] == pytest.approx(
+            figures[f"{over}_frames_per_s"] / figures[f"{under}_frames_per_s"])
     assert figures["sim_vs_cocotb"] == pytest.approx(
         figures["sim_mpix_per_s"] / figures["cocotb_mpix_per_s"])
     assert figures["sim_vs_cocotb"] > 1 and figures["cocotb_mpix_per_s"] > 0
+    assert figures["eval_workload"]["workers"] == 2 and figures["eval_engine_start_s"] > 0
 
 
 def test_paper_pipeline_baseline_finds_a_lone_target():
@@ -119,3 +133,28 @@ def test_bench_failure_is_a_one_line_error(monkeypatch, capsys):
     monkeypatch.setattr(bench, "run_bench", broken)
     assert main(["bench", "--json"]) == 2
     assert capsys.readouterr().err == "lanner bench: Command failed with return code: 127 (see sim.log)\n"
+
+
+def test_every_option_says_what_it_is_and_its_default():
+    from lanner.host.cli import _parser
+    commands = next(a for a in _parser()._actions if a.dest == "command").choices
+    for name, parser in commands.items():
+        for action in parser._actions:
+            if action.dest == "help":
+                continue
+            assert action.help, f"lanner {name} {action.option_strings or action.dest}: no help"
+            if action.default not in (None, False):
+                assert "%(default)s" in action.help, \
+                    f"lanner {name} {action.option_strings}: default {action.default!r} not shown"
+
+
+def test_ctrl_c_while_the_parser_loads_is_one_line(monkeypatch, capsys):
+    """A KeyboardInterrupt in the imports of the parser's set-up (OpenCV, Amaranth: lanner's
+    first ~0.3 s) ended in a 55-line traceback."""
+    from lanner.host import cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "_parser", interrupted)
+    assert main(["scene"]) == 130
+    assert capsys.readouterr().err == "lanner scene: interrupted (SIGINT)\n"

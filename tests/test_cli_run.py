@@ -94,7 +94,7 @@ def test_run_on_a_cut_video_fails_and_keeps_the_frames_before(tmp_path):
     assert result.returncode == 1 and "Traceback" not in result.stderr
     error = result.stderr.strip().splitlines()[-1]
     match = re.search(r"frame (\d+) cannot be decoded, the file is corrupt or cut short "
-                      r"\(\1 of its 10 frames read\); the \1 frames before it are in ", error)
+                      r"\(\1 of its 10 frames read\); before it: \1 frames, .*; results in ", error)
     assert match, error
     assert [r["frame"] for r in read_results(tmp_path / "r.jsonl")] == list(range(int(match[1])))
 
@@ -187,7 +187,7 @@ def test_run_without_hfov_says_there_is_no_threat(tmp_path, capsys):
     ('{"camera": {"width": 64, "height": 32, "hfov": 60}, "fps": 5}', "{oops\n",
      "line 1 is not own-ship data"),
     ('{"camera": {"width": 64, "height": 32, "hfov": 60}, "fps": 0}', "{}\n",
-     "not a scene description (fps must be positive, not 0)"),
+     "not a scene description (fps must be between 0.001 and 1000000 frames/s, not 0)"),
 ])
 def test_run_rejects_a_broken_scene_folder(tmp_path, scene_json, truth, message):
     (tmp_path / "frames").mkdir()

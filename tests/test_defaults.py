@@ -1,5 +1,6 @@
 """The defaults, pinned against the documents that state them: ``docs/system.md``'s table
-against ``Config()``, and each board's power-on configuration against the docs.
+against ``Config()``, and each board's build and power-on configuration against
+``docs/protocol.md``'s table of builds.
 
 A default that drifts from its documentation (``confirm_n`` from 3 to 2, say) would otherwise
 pass every twin test: golden and gateware take their defaults from the same ``Config``.
@@ -10,17 +11,16 @@ from pathlib import Path
 
 import pytest
 
-from lanner.golden.kalman import F_COV
+from lanner.golden.build import DEFAULT_BUILD
+from lanner.golden.kalman import F_COV, Params
+from lanner.golden.protocol import RecordType, decode_info, info_packet, split_records
 from lanner.golden.roi import MAX_ROI
 from lanner.golden.system import Config, System
 from lanner.golden.threshold import Polarity
+from lanner.golden.top import Device
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 KALMAN = ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit")
-
-#: The largest threshold window of each board's build (docs/hardware.md: "windows up to 7" on
-#: the Cynthion; window 15 on the ULX3S), which cuts the power-on windows (docs/protocol.md).
-BOARD_WINDOWS = {"cynthion": 7, "ulx3s-85f": 15}
 
 
 def documented_defaults():
@@ -56,38 +56,63 @@ def test_the_documented_defaults_are_config_s():
             assert raw == documented[name]
         else:       # raw fixed point, 8 fraction bits: the nearest to the documented value
             assert abs(raw - documented[name] * (1 << F_COV)) <= 0.5, (name, raw)
-    assert MAX_ROI == System().max_roi == documented["max_roi"]
+    assert MAX_ROI == System().max_roi == DEFAULT_BUILD.max_roi == documented["max_roi"]
 
 
-def power_on(board):
-    """The configuration the device of ``board``'s build starts with, as the gateware's
-    configuration register holds it (field by field as the packet decoder shows it).
+def documented_builds():
+    """``{board: (max_width, max_height, max_roi, max_window, config)}`` of docs/protocol.md's
+    table of builds; a row names its boards as ``--board NAME``, and its configuration is
+    ``Config()`` or ``Config()`` with `name` value, ... (the documented defaults, changed)."""
+    text = (DOCS / "protocol.md").read_text()
+    section = text.split("| build | frames | ROI | window | default configuration |", 1)[1]
+    defaults = documented_defaults()
+    found = {}
+    for line in section.split("\n\n", 1)[0].strip().splitlines()[1:]:
+        name, frames, roi, window, config = (cell.strip() for cell in line.strip("| ").split("|"))
+        width, height = (int(v) for v in frames.split("×"))
+        assert config.startswith("`Config()`"), line
+        changed = {key: int(value) for key, value in re.findall(r"`(\w+)` (-?\d+)", config)}
+        assert set(changed) <= set(defaults), line
+        for board in re.findall(r"`--board ([\w-]+)`", name):
+            found[board] = (width, height, int(roi), int(window), {**defaults, **changed})
+    return found
 
-    Today the board's build is a keyword dict with ``max_window`` and the register's initial
-    value comes from ``golden.top.power_on_config`` through ``rtl.top._power_on``; this is the
-    one place that knows it.
-    """
+
+def expected_config(documented):
+    """A :class:`Config` of documented values (Kalman ones in px², rounded to fixed point)."""
+    values = {name: documented[name] for name in Config._fields if name != "kalman"}
+    values["polarity"] = Polarity[documented["polarity"].upper()]
+    kalman = {name: documented[name] if name == "miss_limit"
+              else round(documented[name] * (1 << F_COV)) for name in KALMAN}
+    return Config(**values, kalman=Params(**kalman))
+
+
+def test_every_board_s_build_is_documented():
     from lanner.bitstream.boards import TARGETS
-    from lanner.golden.top import Device
-    from lanner.rtl.top import _power_on
-    build = TARGETS[board].build
-    fields = _power_on(build["max_window"])
-    golden = Device(**build).config             # the golden device starts the same
-    flat = {**golden._asdict(), **golden.kalman._asdict()}
-    assert {name: int(flat[name]) for name in fields} == fields, board
-    return fields
+    assert set(documented_builds()) == set(TARGETS), "docs/protocol.md's builds name other boards"
 
 
-@pytest.mark.parametrize("board", sorted(BOARD_WINDOWS))
+@pytest.mark.parametrize("board", sorted(documented_builds()))
 def test_power_on_configuration_per_board(board):
-    """The documented defaults, with the windows cut to the board's largest."""
+    """Each board's build (``TARGETS[board].build``) and the configuration its device starts
+    with (``Build.config``: the gateware's configuration register and the golden device start
+    with it, and INFO reports it) as docs/protocol.md's table gives them."""
     from lanner.bitstream.boards import TARGETS
-    assert set(TARGETS) == set(BOARD_WINDOWS), "a board without a documented window"
-    documented = documented_defaults()
-    window = BOARD_WINDOWS[board]
-    want = {name: value for name, value in documented.items() if name != "max_roi"}
-    want.update(k_g=min(want["k_g"], window), k_r=min(want["k_r"], window),
-                polarity=int(Polarity[want["polarity"].upper()]))
-    for name in KALMAN[:-1]:
-        want[name] = round(want[name] * (1 << F_COV))
-    assert power_on(board) == want
+    width, height, roi, window, documented = documented_builds()[board]
+    build = TARGETS[board].build
+    assert build.sizes() == {"max_width": width, "max_height": height, "max_roi": roi,
+                             "max_window": window}
+    assert build.config == expected_config(documented)
+    device = Device(build)
+    assert device.config == build.config
+    [(kind, _, payload)], rest = split_records(device.feed(info_packet(0)))
+    assert kind == RecordType.INFO and rest == b""
+    assert decode_info(payload) == (2, build)
+
+
+def test_the_default_build_is_documented():
+    """``DEFAULT_BUILD`` (golden and sim backends without a board): docs/protocol.md's first
+    row, ``Config()`` with windows up to 15."""
+    assert DEFAULT_BUILD.sizes() == dict(max_width=2304, max_height=2304, max_roi=128,
+                                         max_window=15)
+    assert DEFAULT_BUILD.config == Config() == expected_config(documented_defaults())

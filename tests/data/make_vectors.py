@@ -20,9 +20,10 @@ derived from the model it checks cannot fail. What it computes:
   from its oracle library: OpenCV's colour conversion, adaptive threshold, connected components,
   moments and closing; the recall wave as ``golden/recall.py``'s docstring and
   ``docs/kernels.md`` define it, pixel by pixel in raster order.
-* ``device_vectors.npz``: a host byte stream (a configuration, gray and colour frames, a
-  corrupted frame, stray bytes, a reset) for the default build and the device's answer,
-  encoded from ``docs/protocol.md``'s tables with Python's ``struct`` and ``binascii.crc_hqx``.
+* ``device_vectors.npz``: a host byte stream (a configuration, an INFO, gray and colour frames,
+  a corrupted frame, stray bytes, a packet of another protocol version, a reset) for the default
+  build and the device's answer, encoded from ``docs/protocol.md``'s tables (protocol version 2)
+  with Python's ``struct`` and ``binascii.crc_hqx``.
 
 Rerun it only when a document's semantics change on purpose, and say so in the commit.
 """
@@ -371,6 +372,9 @@ MOMENTS = "IQQHHHH"
 RESULT = struct.Struct("<IBB" + MOMENTS + MOMENTS + "H" + "HHHH" + "B" + MOMENTS + "BB" + "iii"
                        + "iiiIIIBBB")
 NO_HORIZON = -32768
+VERSION = 2
+#: The default build (docs/protocol.md): frames to 2304 x 2304, ROI 128, window 15; INFO's sizes.
+BUILD = struct.pack("<HHHB", 2304, 2304, 128, 15)
 
 
 def crc16(data):
@@ -378,10 +382,12 @@ def crc16(data):
     return binascii.crc_hqx(bytes(data), 0xFFFF)
 
 
-def packet(kind, payload, seq, width=0, height=0, horizon=NO_HORIZON, pixel_format=0):
-    head = HEADER.pack(b"LNR\x01", kind, pixel_format, seq, width, height, horizon,
+def packet(kind, payload, seq, width=0, height=0, horizon=NO_HORIZON, pixel_format=0,
+           version=VERSION):
+    head = HEADER.pack(b"LNR" + bytes([version]), kind, pixel_format, seq, width, height, horizon,
                        len(payload), 0)[:-2]
-    return head + struct.pack("<H", crc16(head)) + payload + b"LNRE" + struct.pack("<H", crc16(payload))
+    return (head + struct.pack("<H", crc16(head)) + payload + b"END\x00"
+            + struct.pack("<H", crc16(payload)))
 
 
 def frame_packet(image, seq, horizon=None):
@@ -416,21 +422,33 @@ def device_vectors(sequence):
 
     stream += packet(1, config_payload(config), 0)
     answer += record(b"LNRA", 0)
-    for seq, n in enumerate(range(8), start=1):
+    for seq, n in enumerate(range(4), start=1):
         send_frame(n, seq)
-    bad = bytearray(frame_packet(frames[8], 9))
+    # INFO changes nothing and answers with the build's default configuration, not the one in
+    # use: the version, the build's sizes, Config()'s defaults (windows within 15).
+    stream += packet(4, b"", 5)
+    answer += record(b"LNRI", 5, bytes([VERSION]) + BUILD + config_payload(DEFAULT_CONFIG))
+    for seq, n in enumerate(range(4, 8), start=6):
+        send_frame(n, seq)
+    bad = bytearray(frame_packet(frames[8], 10))
     bad[HEADER.size + 40] ^= 0x01                       # one pixel: the payload CRC fails
     stream += bad
-    answer += record(b"LNRX", 9, struct.pack("<BI", 7, 0))     # bad trailer: no trace
+    answer += record(b"LNRX", 10, struct.pack("<BI", 7, 0))    # bad trailer: no trace
     # The hunt restarts at the trailer, so its 6 bytes and 5 stray ones are skipped, reported
     # once (resync, detail: bytes skipped) when the next magic is found.
     stream += b"\x00\x01\x02\x03\x04"
     answer += record(b"LNRX", 0xFFFF, struct.pack("<BI", 1, 6 + 5))
-    send_frame(9, 10)
-    stream += packet(3, b"", 11)                        # reset: frame counter 0, no track
-    answer += record(b"LNRA", 11)
+    send_frame(9, 11)
+    # A reset of version 1: bad_version (detail: the device's version) for its magic, then the
+    # rest of the packet (16 header, 6 trailer bytes) skipped as garbage, one resync.
+    stream += packet(3, b"", 12, version=1)
+    answer += record(b"LNRX", 0xFFFF, struct.pack("<BI", 9, VERSION))
+    answer += record(b"LNRX", 0xFFFF, struct.pack("<BI", 1, 16 + 6))
+    send_frame(10, 13)
+    stream += packet(3, b"", 14)                        # reset: frame counter 0, no track
+    answer += record(b"LNRA", 14)
     system = System(config)
-    for seq, n in enumerate(range(10, 14), start=12):
+    for seq, n in enumerate(range(11, 14), start=15):
         send_frame(n, seq)
     return bytes(stream), bytes(answer)
 
