@@ -130,12 +130,12 @@ def _eval_rates():
     import importlib
 
     from .engine import Engine, EngineError, Unit
-    from .evaluate import render_case
+    from .evaluate import case_unit, render_case, sweep
 
     w = EVAL_WORKLOAD
+    camera = Camera(w["width"], w["height"], w["hfov"])
     units = [Unit(f"{name}/{level}", render_case,
-                  {"encounter": name, "clouds": level, "width": w["width"],
-                   "height": w["height"], "hfov": w["hfov"], "count": w["count"], "seed": 0})
+                  case_unit(sweep(name, level, w["count"]), camera, seed=0))
              for name in w["encounters"] for level in w["clouds"]]
     frames = len(units) * w["count"]
     started = time.perf_counter()

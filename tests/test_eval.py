@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -15,8 +16,11 @@ import pytest
 
 from aot_fixture import crossing_flight, shared_aot_root, write_aot
 from lanner.host.cli import main
+from lanner.golden.system import System
 from lanner.host.engine import Engine
-from lanner.host.evaluate import _score_rendered, _summary
+from lanner.host.evaluate import (SUITE_CAMERAS, Case, EMPTY, _score_rendered, _summary, case_unit,
+                                  evaluate_aot, evaluate_halmstad, merge_rendered, render_case,
+                                  steady_encounter, sweep, targets)
 from synthetic import halmstad_clip
 
 
@@ -52,32 +56,49 @@ def test_small_eval_on_a_cluster_that_loses_a_worker_equals_the_serial_run(tmp_p
 
     report = json.loads((serial / "report.json").read_text())
     assert report["failed_units"] == {}
-    rendered = report["rendered"]["overall"]
-    assert rendered["frames"] == 96 and rendered["visible_frames"] > 0
-    # Today's scores (detection 0.31, crossing/clear 0.54, no false alarm, centroid RMS 0.52 px,
-    # the crossing's first alert 27.6 s before closest approach), with some room.
-    assert rendered["detection_rate"] >= 0.25 and rendered["false_alarms_per_frame"] <= 0.01
-    assert rendered["centroid_rms_px"] <= 1.0
-    assert report["rendered"]["cases"]["crossing/clear"]["detection_rate"] >= 0.4
-    assert set(report["rendered"]["cases"]) == {"head-on/clear", "head-on/medium",
-                                                "crossing/clear", "crossing/medium"}
+    rendered = report["rendered"]
+    overall = rendered["overall"]
+    assert overall["frames"] == 96 + 48 + 24 and overall["visible_frames"] > 0
+    # Today's scores (detection 0.14, crossing/clear 0.46, steady 14 px in clear sky 0.75, false
+    # alarms 0.125 a frame, nearly all in crossing/medium, centroid RMS 0.49 px, the crossing's
+    # first alert 25.4 s before closest approach), with some room.
+    assert overall["detection_rate"] >= 0.1 and overall["false_alarms_per_frame"] <= 0.2
+    assert overall["centroid_rms_px"] <= 1.0
+    assert rendered["cases"]["crossing/clear"]["detection_rate"] >= 0.35
+    assert rendered["cases"]["steady/14px/clear-any"]["detection_rate"] >= 0.5
+    assert set(rendered["groups"]) == {"encounter", "steady", "empty"}
+    assert {"head-on/clear", "crossing/medium", "steady/4px/clear-any", "steady/14px/medium-clear",
+            "empty/high/0"} <= set(rendered["cases"])
     goals = report["targets"]
-    assert {"rendered_detection_rate_wing_2px", "centroid_rms_px_at_1km"} <= set(goals)
-    for goal in goals.values():
+    assert {"detection_rate_worst_wing_bin_clear_low_medium", "detection_rate_high_clouds",
+            "head_on_first_detection_range_m", "false_alarms_per_rendered_frame",
+            "real_detection_rate", "real_false_alarms_per_frame", "centroid_rms_px_wing_8_15px",
+            "tcpa_within_10pct_from_5s_after_first_detection"} == set(goals)
+    # The small suite renders no steady target in high clouds and no far head-on: those goals
+    # are not measured, neither met nor missed.
+    for name in ("detection_rate_high_clouds", "head_on_first_detection_range_m",
+                 "tcpa_within_10pct_from_5s_after_first_detection"):
+        assert goals[name]["measured"] is False and goals[name]["met"] is None, name
+    assert goals["detection_rate_worst_wing_bin_clear_low_medium"]["measured"]
+    for name, goal in goals.items():
         value = goal["value"]
-        assert goal["met"] == (value is not None and (value <= goal["goal"] if goal["at_most"]
-                                                      else value >= goal["goal"])), goal
+        if goal["measured"]:
+            assert goal["met"] == (value <= goal["goal"] if goal["at_most"]
+                                   else value >= goal["goal"]), name
+    # 168 frames cannot show 1e-4 false alarms per frame, whatever the detector does.
+    assert goals["false_alarms_per_rendered_frame"]["met"] in (None, False)
     for plot in ("detection_vs_range.png", "threat_vs_time.png", "field_detection_vs_range.png",
                  "field_first_detection.png"):
         assert (serial / plot).stat().st_size > 0
-    threat = report["rendered"]["cases"]["crossing/clear"]["threat"]
+    threat = rendered["cases"]["crossing/clear"]["threat"]
     assert threat["alert_expected"] and threat["first_alert_tcpa_s"] > 10
     assert "tracked_frames" in threat
     assert (serial / "misses.png").stat().st_size > 0 or (serial / "hits.png").stat().st_size > 0
     field = report["field"]["rendered"]
     assert {"edr", "false_alarms_per_hour", "false_alarms_per_frame", "first_detection_range_m",
             "detection_rate_vs_range", "encounter_list"} <= set(field)
-    assert field["frames"] == 96 and field["first_detection_range_m"]["targets"] == 4
+    # Every case with a target in view is one target: 4 sweeps and 4 steady targets.
+    assert field["frames"] == 168 and field["first_detection_range_m"]["targets"] == 8
     assert sorted((serial / "units" / "rendered").rglob("*.json")) != []
 
 
@@ -314,6 +335,78 @@ def test_montage_tiles_are_labelled_with_case_frame_and_range(tmp_path):
         assert (band < 128).sum() > 50, f"tile {n} has no label"
 
 
+def _aot_folder(tmp_path, box):
+    """One AOT-like still: a dark aircraft-sized blob on a flat sky, and its approximate box."""
+    frame = np.full((240, 320), 150, np.uint8)
+    frame[100:103, 200:206] = 80
+    cv2.imwrite(str(tmp_path / "still.png"), frame)
+    (tmp_path / "approx_locations_NOT_GROUND_TRUTH.json").write_text(json.dumps(
+        {"frames": [{"file": "still.png", "approx_box": box}]}))
+    return tmp_path
+
+
+def test_aot_stills_are_held_long_enough_to_confirm(tmp_path):
+    # Two frames of a still could never confirm 3 of 4, so any detector read 0 false alarms.
+    elsewhere = evaluate_aot(_aot_folder(tmp_path, [10, 10, 20, 20]), downscale=1)
+    assert elsewhere["false_alarms_per_frame"] > 0.5 and elsewhere["stills_with_false_alarms"] == 1
+    around = evaluate_aot(_aot_folder(tmp_path, [195, 95, 16, 12]), downscale=1)
+    assert around["false_alarms_per_frame"] == 0 and around["detections_in_box"] > 5
+
+
+class _Stuck:
+    """A deliberately bad detector: always reports the image centre, confirmed."""
+
+    def step(self, image, horizon=None):
+        height, width = np.asarray(image).shape[:2]
+        return SimpleNamespace(as_json=lambda: {"detected": True, "x": width / 2, "y": height / 2,
+                                                "wing_px": 5.0, "status": "tracking"})
+
+
+def test_a_bad_detector_scores_badly_on_aot(aot_frames):
+    assert evaluate_aot(aot_frames, detector=_Stuck)["false_alarms_per_frame"] >= 0.9
+
+
+class _Blind:
+    """A deliberately bad detector: never detects."""
+
+    def step(self, image, horizon=None):
+        return SimpleNamespace(as_json=lambda: {"detected": False, "x": None, "y": None,
+                                                "wing_px": None, "status": "acquiring"})
+
+
+def _goals(detector, halmstad=None):
+    """The targets of a few small rendered cases (a sweep, a steady target, an empty sky)."""
+    camera = SUITE_CAMERAS["small"]
+    few = [sweep("head-on", "clear", 12),
+           Case("steady", "steady/14px/clear-any", steady_encounter(14.0, camera,
+                                                                    np.random.default_rng(0)),
+                "clear", 10, 10.0),
+           Case("empty", "empty/medium/0", EMPTY, "medium", 6, 10.0)]
+    report, frames = merge_rendered("small", {
+        case.name: render_case(**case_unit(case, camera, seed=0), detector=detector)
+        for case in few})
+    return targets(report, frames, halmstad)
+
+
+def test_bad_detectors_miss_the_goals_the_golden_system_meets_better(real_layouts):
+    golden, blind, stuck = _goals(System), _goals(_Blind), _goals(_Stuck)
+    detection = "detection_rate_worst_wing_bin_clear_low_medium"
+    assert blind[detection]["value"] == 0 and blind[detection]["met"] is False
+    # The steady 14 px target in clear sky: found by the golden system, by neither bad one.
+    assert golden[detection]["per_bin"]["10-20"] > 0.5
+    assert blind[detection]["per_bin"]["10-20"] == stuck[detection]["per_bin"]["10-20"] == 0
+    alarms = "false_alarms_per_rendered_frame"
+    assert stuck[alarms]["value"] > 0.9 and stuck[alarms]["met"] is False
+    assert golden[alarms]["value"] < 0.1
+    assert blind["centroid_rms_px_wing_8_15px"]["measured"] is False     # no hit to measure
+    # On real clips too: the synthetic Halmstad clips' aircraft is found by the golden system.
+    clips = real_layouts / "halmstad"
+    real = targets({}, [], evaluate_halmstad(clips, detector=_Blind)[0])
+    assert real["real_detection_rate"]["value"] == 0 and real["real_detection_rate"]["met"] is False
+    real = targets({}, [], evaluate_halmstad(clips, detector=_Stuck)[0])
+    assert real["real_false_alarms_per_frame"]["value"] > 0.5      # the aircraft passes the centre
+
+
 def test_a_board_is_measured_as_it_runs_its_build(tmp_path, monkeypatch, capsys):
     """``--board``: that board's sizes and defaults in every unit, renders shrunk to its frames."""
     from lanner.bitstream.boards import TARGETS
@@ -321,11 +414,13 @@ def test_a_board_is_measured_as_it_runs_its_build(tmp_path, monkeypatch, capsys)
 
     cynthion = TARGETS["cynthion"].build
     (_, unit), *_ = evaluate.rendered_units("full", 0, cynthion)
-    assert (unit["width"], unit["height"], unit["hfov"]) == (640, 320, 60.0)
+    camera = unit["camera"]
+    assert (camera["width"], camera["height"], camera["hfov"]) == (640, 320, 60.0)
     system, build = evaluate._system(unit["build"])
     assert build == cynthion and system.config == cynthion.config
     monkeypatch.setattr(cli, "_shared_data", lambda: None)
     assert main(["eval", "--board", "cynthion", "--workers", "0", "--out", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["board"] == "cynthion" and report["build"] == cynthion.as_dict()
-    assert capsys.readouterr().err.startswith("lanner eval: cynthion: rendered 96 frames (512x256)")
+    assert capsys.readouterr().err.startswith(
+        "lanner eval: cynthion: rendered 168 frames (512x256)")
