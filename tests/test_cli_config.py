@@ -8,7 +8,7 @@ import pytest
 
 from lanner.bitstream.boards import TARGETS
 from lanner.golden.build import DEFAULT_BUILD, config_values
-from lanner.golden.fields import CONFIG_FIELDS
+from lanner.golden.fields import CONFIG_FIELDS, check
 from lanner.golden.protocol import MAGIC_PREFIX
 from lanner.golden.system import Config, run
 from lanner.golden.top import Device
@@ -110,6 +110,13 @@ def test_a_bad_configuration_is_one_line_naming_the_field(frames, tmp_path, caps
     assert not (tmp_path / "r.jsonl").exists()
 
 
+def test_a_field_that_bounds_another_is_an_integer_before_it_bounds():
+    """``confirm_m`` bounds ``confirm_n``: a string there is named, not compared."""
+    values = {**config_values(DEFAULT_BUILD.config), "confirm_m": "4"}
+    with pytest.raises(ValueError, match="confirm_m must be an integer, not '4'"):
+        check(CONFIG_FIELDS, values, {"max_window": DEFAULT_BUILD.max_window})
+
+
 def test_usb_takes_the_build_from_the_device(frames, tmp_path, monkeypatch, capsys):
     """A Cynthion on USB (its golden device behind the real pyusb path): its defaults are sent,
     a field beyond its build is the host's one-line error, another board's name too."""
@@ -122,8 +129,8 @@ def test_usb_takes_the_build_from_the_device(frames, tmp_path, monkeypatch, caps
     for args, message in [
             (["--set", "k_g=9"], "the configuration does not fit the device's build: k_g must be "
                                  "an odd integer from 3 to 7 (max_window 7), not 9"),
-            (["--board", "ulx3s-85f"], "the device's build (frames to 640x512, ROI 64, window 7) "
-                                       "is not ulx3s-85f's (frames to 2304x2304")]:
+            (["--board", "ecpix5-85f"], "the device's build (frames to 640x512, ROI 64, window 7) "
+                                       "is not ecpix5-85f's (frames to 2304x2304")]:
         assert main(["run", str(folder), "--backend", "usb", *args, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert err[-1].startswith("lanner run: error: ") and message in err[-1], err

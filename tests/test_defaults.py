@@ -1,6 +1,7 @@
 """The defaults, pinned against the documents that state them: ``docs/system.md``'s table
 against ``Config()``, and each board's build and power-on configuration against
-``docs/protocol.md``'s table of builds.
+``docs/protocol.md``'s table of builds and its sizes against ``docs/hardware.md``'s table of
+boards.
 
 A default that drifts from its documentation (``confirm_n`` from 3 to 2, say) would otherwise
 pass every twin test: golden and gateware take their defaults from the same ``Config``.
@@ -78,6 +79,25 @@ def documented_builds():
     return found
 
 
+def hardware_builds():
+    """``{board: (max_width, max_height, max_window, max_roi)}`` of docs/hardware.md's table of
+    boards: its ``lanner build --board`` row names the columns' boards, its "frames, window,
+    ROI" row gives their sizes."""
+    text = (DOCS / "hardware.md").read_text()
+    rows = {}
+    for line in text.split("## Which board for what", 1)[1].split("\n## ", 1)[0].splitlines():
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        rows[cells[0]] = cells[1:]
+    boards = [cell.strip("`") for cell in rows["`lanner build --board`"]]
+    sizes = {}
+    for board, cell in zip(boards, rows["frames, window, ROI"], strict=True):
+        width, height, window, roi = (int(n) for n in
+                                      re.fullmatch(r"(\d+) × (\d+)(?: \(.*\))?, (\d+), (\d+)",
+                                                   cell).groups())
+        sizes[board] = (width, height, window, roi)
+    return sizes
+
+
 def expected_config(documented):
     """A :class:`Config` of documented values (Kalman ones in px², rounded to fixed point)."""
     values = {name: documented[name] for name in Config._fields if name != "kalman"}
@@ -90,6 +110,7 @@ def expected_config(documented):
 def test_every_board_s_build_is_documented():
     from lanner.bitstream.boards import TARGETS
     assert set(documented_builds()) == set(TARGETS), "docs/protocol.md's builds name other boards"
+    assert set(hardware_builds()) == set(TARGETS), "docs/hardware.md's table names other boards"
 
 
 @pytest.mark.parametrize("board", sorted(documented_builds()))
@@ -102,6 +123,7 @@ def test_power_on_configuration_per_board(board):
     build = TARGETS[board].build
     assert build.sizes() == {"max_width": width, "max_height": height, "max_roi": roi,
                              "max_window": window}
+    assert hardware_builds()[board] == (width, height, window, roi), "docs/hardware.md differs"
     assert build.config == expected_config(documented)
     device = Device(build)
     assert device.config == build.config
