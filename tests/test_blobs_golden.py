@@ -7,6 +7,7 @@ import scipy.ndimage as ndi
 
 from lanner.golden.blobs import blobs, select, sky_limit
 from lanner.golden.centroid import Moments
+from blob_cases import TIE_BREAKS, tie_break_frame
 
 
 def _oracle(image):
@@ -76,9 +77,69 @@ def test_select_largest_fitting_blob():
     assert select([], max_side=32, min_count=1) is None
 
 
+def test_select_limits_at_their_bounds():
+    """At least blob_min pixels, and a box no wider or taller than blob_max (docs/system.md
+    step 5): a blob exactly at a limit is a candidate, one pixel beyond it is not."""
+    def bar(count, wide=True):
+        return Moments(count, 0, 0, 0, count - 1 if wide else 0, 0, 0 if wide else count - 1)
+    assert select([bar(4)], max_side=8, min_count=4) == bar(4)
+    assert select([bar(3)], max_side=8, min_count=4) is None
+    for wide in (True, False):
+        assert select([bar(8, wide)], max_side=8, min_count=1) == bar(8, wide)
+        assert select([bar(9, wide)], max_side=8, min_count=1) is None
+
+
 def test_select_ties_are_independent_of_order():
     a, b = _m(6, 10, 3, 3), _m(6, 2, 7, 3)
     assert select([a, b], 8, 1) == select([b, a], 8, 1) == a      # the higher one wins
+
+
+#: The key fields of select's order that can decide, in order (docs/system.md step 5).
+KEY = ("count", "ymin", "xmin", "ymax")
+
+
+def _oracle_blob_at(image, pixel):
+    """The moments of the 8-connected component holding ``pixel``, from OpenCV's labels."""
+    _, labels = cv2.connectedComponents(image.astype(np.uint8), connectivity=8)
+    ys, xs = np.nonzero(labels == labels[pixel])
+    return Moments(len(xs), int(xs.sum()), int(ys.sum()), int(xs.min()), int(xs.max()),
+                   int(ys.min()), int(ys.max()))
+
+
+@pytest.mark.parametrize("name", TIE_BREAKS)
+def test_select_tie_breaks_field_by_field(name):
+    """Two blobs equal in the key fields before the one named, different in it: the winner is
+    the hand-drawn one, in either candidate order."""
+    frame, first = tie_break_frame(name)
+    pair = _oracle(frame)
+    field = name.split(",")[0]
+    assert len(pair) == 2
+    assert all(getattr(pair[0], f) == getattr(pair[1], f) for f in KEY[:KEY.index(field)])
+    assert getattr(pair[0], field) != getattr(pair[1], field)
+    winner = _oracle_blob_at(frame, first)
+    candidates = blobs(frame)
+    assert select(candidates, 96, 1) == select(candidates[::-1], 96, 1) == winner
+
+
+def test_blobs_sharing_a_top_left_corner_are_nested():
+    """Why select's key fields after ymax never decide: two blobs of one image with equal ymin
+    and xmin are nested, one in the corner the other cuts off, so one box ends strictly above
+    and left of the other's end. Checked on every 4×4 frame and on random larger ones."""
+    every = ((np.arange(1 << 16)[:, None] >> np.arange(16)) & 1).astype(np.uint8).reshape(-1, 4, 4)
+    rng = np.random.default_rng(5)
+    frames = list(every) + list((rng.random((3000, 7, 8)) < 0.45).astype(np.uint8))
+    nested = 0
+    for frame in frames:
+        n, _, stats, _ = cv2.connectedComponentsWithStats(frame, connectivity=8)
+        corners = {}
+        for x, y, w, h, _ in stats[1:n]:
+            corners.setdefault((x, y), []).append((y + h - 1, x + w - 1))
+        for ends in corners.values():
+            ends.sort()
+            for (ymax_a, xmax_a), (ymax_b, xmax_b) in zip(ends, ends[1:]):
+                assert ymax_a < ymax_b and xmax_a < xmax_b, frame
+                nested += 1
+    assert nested > 100, nested      # the property was exercised
 
 
 def test_select_rejects_bad_parameters():
@@ -96,6 +157,10 @@ def test_sky_limit_is_the_first_dense_row():
     counts = ndi.sum_labels(image, np.arange(50)[:, None].repeat(200, 1), np.arange(50))
     expected = next(y for y, n in enumerate(counts) if n >= 10)
     assert sky_limit(image, 20) == expected
+    # A row of exactly width // density pixels is dense, one pixel fewer is not.
+    edge = np.zeros((6, 40), bool)
+    edge[2, :3] = edge[4, :4] = True
+    assert sky_limit(edge, 10) == 4 and sky_limit(edge, 13) == 2
     assert sky_limit(np.zeros((7, 9), bool), 20) == 7
     with pytest.raises(ValueError, match="density must be a positive integer"):
         sky_limit(image, 0)

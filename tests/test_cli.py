@@ -92,15 +92,22 @@ def test_bench_prints_one_json_object(capsys):
     assert main(["bench", "--json", "--seconds", "0.1"]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["frame"] == {"width": 2200, "height": 1100}
-    for system in ("golden", "opencv", "golden_bgr", "opencv_bgr", "reference"):
-        assert figures[f"{system}_frames_per_s"] > 0
+    # Every derived figure is its primary figures' ratio (2200 × 1100 = 2.42 Mpixel a frame),
+    # and in one run the fast model outruns the cocotb testbench.
+    mpix = 2.42
+    for name in ("golden", "opencv"):
+        frames_per_s = figures[f"{name}_frames_per_s"]
+        assert figures[f"{name}_mpix_per_s"] == pytest.approx(frames_per_s * mpix)
+    assert figures["sim_frames_per_s"] == pytest.approx(figures["sim_mpix_per_s"] / mpix)
     for ratio, (over, under) in {"golden_vs_opencv": ("golden", "opencv"),
                                  "golden_vs_opencv_bgr": ("golden_bgr", "opencv_bgr"),
-                                 "golden_vs_reference": ("golden", "reference")}.items():
-        assert figures[ratio] == figures[f"{over}_frames_per_s"] / figures[f"{under}_frames_per_s"]
-    assert figures["sim_mpix_per_s"] > 0 and figures["cocotb_mpix_per_s"] > 0
-    assert figures["sim_vs_cocotb"] > 1
-    assert figures["eval_serial_frames_per_s"] > 0 and figures["eval_engine_frames_per_s"] > 0
+                                 "golden_vs_reference": ("golden", "reference"),
+                                 "eval_engine_vs_serial": ("eval_engine", "eval_serial")}.items():
+        assert figures[ratio] == pytest.approx(
+            figures[f"{over}_frames_per_s"] / figures[f"{under}_frames_per_s"])
+    assert figures["sim_vs_cocotb"] == pytest.approx(
+        figures["sim_mpix_per_s"] / figures["cocotb_mpix_per_s"])
+    assert figures["sim_vs_cocotb"] > 1 and figures["cocotb_mpix_per_s"] > 0
     assert figures["eval_workload"]["workers"] == 2 and figures["eval_engine_start_s"] > 0
 
 

@@ -59,7 +59,13 @@ def test_small_eval_on_a_cluster_that_loses_a_worker_equals_the_serial_run(tmp_p
     rendered = report["rendered"]
     overall = rendered["overall"]
     assert overall["frames"] == 96 + 48 + 24 and overall["visible_frames"] > 0
-    assert 0 <= overall["false_alarms_per_frame"] <= 1
+    # Today's scores (detection 0.14, crossing/clear 0.46, steady 14 px in clear sky 0.75, false
+    # alarms 0.125 a frame, nearly all in crossing/medium, centroid RMS 0.49 px, the crossing's
+    # first alert 25.4 s before closest approach), with some room.
+    assert overall["detection_rate"] >= 0.1 and overall["false_alarms_per_frame"] <= 0.2
+    assert overall["centroid_rms_px"] <= 1.0
+    assert rendered["cases"]["crossing/clear"]["detection_rate"] >= 0.35
+    assert rendered["cases"]["steady/14px/clear-any"]["detection_rate"] >= 0.5
     assert set(rendered["groups"]) == {"encounter", "steady", "empty"}
     assert {"head-on/clear", "crossing/medium", "steady/4px/clear-any", "steady/14px/medium-clear",
             "empty/high/0"} <= set(rendered["cases"])
@@ -74,13 +80,19 @@ def test_small_eval_on_a_cluster_that_loses_a_worker_equals_the_serial_run(tmp_p
                  "tcpa_within_10pct_from_5s_after_first_detection"):
         assert goals[name]["measured"] is False and goals[name]["met"] is None, name
     assert goals["detection_rate_worst_wing_bin_clear_low_medium"]["measured"]
+    for name, goal in goals.items():
+        value = goal["value"]
+        if goal["measured"]:
+            assert goal["met"] == (value <= goal["goal"] if goal["at_most"]
+                                   else value >= goal["goal"]), name
     # 168 frames cannot show 1e-4 false alarms per frame, whatever the detector does.
     assert goals["false_alarms_per_rendered_frame"]["met"] in (None, False)
     for plot in ("detection_vs_range.png", "threat_vs_time.png", "field_detection_vs_range.png",
                  "field_first_detection.png"):
         assert (serial / plot).stat().st_size > 0
     threat = rendered["cases"]["crossing/clear"]["threat"]
-    assert threat["alert_expected"] and {"tracked_frames", "first_alert_tcpa_s"} <= set(threat)
+    assert threat["alert_expected"] and threat["first_alert_tcpa_s"] > 10
+    assert "tracked_frames" in threat
     assert (serial / "misses.png").stat().st_size > 0 or (serial / "hits.png").stat().st_size > 0
     field = report["field"]["rendered"]
     assert {"edr", "false_alarms_per_hour", "false_alarms_per_frame", "first_detection_range_m",

@@ -9,6 +9,7 @@ from skimage.morphology import reconstruction
 from lanner import golden
 from lanner.golden import Polarity
 from recall_cases import ADVERSARIAL, serpentine
+from threshold_cases import near_tie_frames
 
 RANDOM_CASES = 200
 SQUARE = np.ones((3, 3), np.uint8)
@@ -118,6 +119,19 @@ def test_threshold_edge_cases(shape, fill, k):
         for polarity in Polarity:
             assert np.array_equal(golden.adaptive_threshold(image, k, c, polarity),
                                   opencv_threshold(image, k, c, polarity))
+
+
+@pytest.mark.parametrize("k", [3, 5, 15, 31])
+@pytest.mark.parametrize("c", [-6, 0, 9])
+def test_threshold_near_ties(k, c):
+    """Pixels at p = mean - c and one step either side: marked exactly when p <= mean - c."""
+    rng = np.random.default_rng(k * 10 + c)
+    for frame, ties in near_tie_frames(rng, [(9, 13), (23, 37), (1, 40), (40, 2), (33, 47)], k, c):
+        got = golden.adaptive_threshold(frame, k, c, Polarity.BOTH)
+        assert np.array_equal(got, opencv_threshold(frame, k, c, Polarity.BOTH))
+        for y, x, bright, d in ties:
+            test = Polarity.BRIGHT if bright else Polarity.DARK
+            assert golden.adaptive_threshold(frame, k, c, test)[y, x] == (d <= 0), (y, x, bright, d)
 
 
 def test_threshold_flat_image_marks_by_sign_of_c():
@@ -273,8 +287,9 @@ def test_centroid_gate_counts_only_inside():
         image = random_binary(rng, random_shape(rng))
         gx, gy = (int(v) for v in rng.integers(-5, 20, 2))
         gw, gh = (int(v) for v in rng.integers(0, 30, 2))
-        inside = np.zeros_like(image)
-        inside[max(gy, 0):max(gy + gh, 0), max(gx, 0):max(gx + gw, 0)] = True
+        # Pixel by pixel, as the docstring states it (x <= j < x + w, y <= i < y + h).
+        rows, cols = np.indices(image.shape)
+        inside = (cols >= gx) & (cols < gx + gw) & (rows >= gy) & (rows < gy + gh)
         assert golden.centroid(image, (gx, gy, gw, gh)) == golden.centroid(image & inside)
 
 
