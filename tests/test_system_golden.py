@@ -138,7 +138,7 @@ def test_rejects_bad_config(field, value, message):
 
 
 def test_record_contract_values():
-    """as_json of two hand-made records, field by field (DESIGN §9, docs/system.md)."""
+    """as_json of two hand-made records, field by field (docs/system.md)."""
     px = 1 << F_POS
     silhouette = Moments(5, 30, 45, 4, 8, 9, 9)
     prediction = Prediction(53 * px, 20 * px + px // 4, 5 * px, 99, 98, 200, 1, 0, 4)

@@ -4,7 +4,7 @@ Uniform-random and flat frames hardly ever put a pixel next to its threshold, so
 shifted by one step passes them. Here sparse pixels are placed exactly at the threshold and one
 step either side of it, for the dark test (``p <= mean - c``) or the bright one (the same on
 ``255 - p``); the box sum comes from OpenCV, the mean is rounded half up as ``docs/borders.md``
-and DESIGN §4 define it. A placed pixel is marked exactly when its ``d <= 0``.
+defines it. A placed pixel is marked exactly when its ``d <= 0``.
 """
 
 import cv2
