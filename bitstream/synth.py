@@ -7,21 +7,34 @@ from pathlib import Path
 from ..sim.export import export_verilog
 from ..sim.toolchain import tool_environ
 
-__all__ = ["synthesize", "blocks"]
+__all__ = ["synthesize", "blocks", "OLDER_XAIGER"]
 
 _CELLS = {"lut4": "LUT4", "ff": "TRELLIS_FF", "ebr": "DP16KD", "mult18": "MULT18X18D",
           "carry": "CCU2C"}
 
 
+#: Yosys 0.70's older AIGER writer for abc9 (docs/hardware.md, "A synthesis bug"): where the
+#: default one makes ABC fail on a kernel, the figures come from this flow instead.
+OLDER_XAIGER = "scratchpad -set abc9.xaiger 1; "
+
+
 def _yosys(source, name, work_dir, synth, stats):
     env = tool_environ()
-    result = subprocess.run(
-        [env["YOSYS"], "-q", "-p",
-         f"read_verilog {source.name}; {synth} -top {name}; tee -q -o {stats.name} stat -json"],
-        cwd=work_dir, env=env, capture_output=True, text=True)
+
+    def run(prefix):
+        return subprocess.run(
+            [env["YOSYS"], "-q", "-p", f"read_verilog {source.name}; {prefix}{synth} -top {name}; "
+                                       f"tee -q -o {stats.name} stat -json"],
+            cwd=work_dir, env=env, capture_output=True, text=True)
+
+    result, older = run(""), False
+    if result.returncode != 0 and not result.stderr.strip():
+        # ABC died without a word (threshold k = 31 at 2304 wide): once more, the older writer.
+        result, older = run(OLDER_XAIGER), True
     if result.returncode != 0:
-        raise RuntimeError(f"Yosys failed on {name}: {result.stderr.strip().splitlines()[-1:]}")
-    return json.loads(stats.read_text())
+        last = (result.stderr.strip().splitlines() or [f"exit code {result.returncode}"])[-1]
+        raise RuntimeError(f"Yosys failed on {name}: {last}")
+    return json.loads(stats.read_text()), older
 
 
 def synthesize(component, name, work_dir):
@@ -31,13 +44,16 @@ def synthesize(component, name, work_dir):
     -------
     dict
         ``lut4``, ``ff``, ``ebr`` (DP16KD block RAMs), ``mult18`` (MULT18X18D), ``carry``
-        (CCU2C, two carry-chain bits each), as counted by Yosys before place and route.
+        (CCU2C, two carry-chain bits each), as counted by Yosys before place and route;
+        ``abc9_xaiger`` True when only the older AIGER writer synthesised it
+        (:data:`OLDER_XAIGER`).
     """
     work_dir = Path(work_dir)
     source = export_verilog(component, name, work_dir / f"{name}.v")
-    stats = _yosys(source, name, work_dir, "synth_ecp5", work_dir / f"{name}.stat.json")
+    stats, older = _yosys(source, name, work_dir, "synth_ecp5", work_dir / f"{name}.stat.json")
     cells = stats["design"]["num_cells_by_type"]
-    return {key: int(cells.get(cell, 0)) for key, cell in _CELLS.items()}
+    figures = {key: int(cells.get(cell, 0)) for key, cell in _CELLS.items()}
+    return figures | {"abc9_xaiger": True} if older else figures
 
 
 def blocks(component, name, work_dir):
@@ -53,7 +69,7 @@ def blocks(component, name, work_dir):
     """
     work_dir = Path(work_dir)
     source = export_verilog(component, name, work_dir / f"{name}.v")
-    stats = _yosys(source, name, work_dir, "synth_ecp5 -noflatten",
+    stats, _ = _yosys(source, name, work_dir, "synth_ecp5 -noflatten",
                    work_dir / f"{name}.blocks.json")
     table = {}
     for module, figures in stats["modules"].items():
