@@ -32,13 +32,14 @@ def config_from_values(values):
     (values checked by :func:`check_config` first: a polarity out of range is a ValueError)."""
     kalman = Params(**{name: values[name] for name in _KALMAN})
     rest = {name: values[name] for name in Config._fields if name != "kalman"}
-    return Config(**{**rest, "polarity": Polarity(rest["polarity"])}, kalman=kalman)
+    return Config(**{**rest, "polarity": Polarity(rest["polarity"]),
+                     "polarity_l": Polarity(rest["polarity_l"])}, kalman=kalman)
 
 
 def check_config(config, build):
     """``ValueError`` naming the first field of ``config`` that ``build`` cannot run (the field,
     its value and the limit), else None."""
-    fields.check(fields.CONFIG_FIELDS, config_values(config), {"max_window": build.max_window})
+    fields.check(fields.CONFIG_FIELDS, config_values(config), build.sizes())
 
 
 @dataclass(frozen=True)
@@ -53,10 +54,14 @@ class Build:
         The largest ROI side, px.
     max_window : int
         The largest threshold window, odd: ``k_g`` and ``k_r`` go up to it.
+    contrast : int
+        3 when the build has the local-contrast stage (``docs/system.md``), 0 when it has none:
+        ``polarity_l`` goes up to it.
     config : Config, optional
         The configuration the device starts with and the host sends when the user gives none;
         by default :class:`~lanner.golden.system.Config`'s defaults with the windows cut to
-        ``max_window``. It must be one the build runs.
+        ``max_window`` and the local contrast off without the stage. It must be one the build
+        runs.
 
     Raises
     ------
@@ -68,15 +73,19 @@ class Build:
     max_height: int = 2304
     max_roi: int = 128
     max_window: int = 15
+    contrast: int = 3
     config: Config | None = None
 
     def __post_init__(self):
         fields.check(fields.BUILD_FIELDS, self.sizes())
+        if self.contrast not in (0, 3):
+            raise ValueError(f"contrast must be 0 (no local-contrast stage) or 3, not {self.contrast}")
         config = self.config
         if config is None:
             config = Config()
             config = config._replace(k_g=min(config.k_g, self.max_window),
-                                     k_r=min(config.k_r, self.max_window))
+                                     k_r=min(config.k_r, self.max_window),
+                                     polarity_l=Polarity(min(config.polarity_l, self.contrast)))
         if not isinstance(config, Config):
             raise ValueError(f"config must be a Config, not {config!r}")
         check_config(config, self)
@@ -84,7 +93,7 @@ class Build:
 
     def __str__(self):
         return (f"frames to {self.max_width}x{self.max_height}, ROI {self.max_roi}, window "
-                f"{self.max_window}")
+                f"{self.max_window}" + ("" if self.contrast else ", no local contrast"))
 
     def sizes(self):
         """The build parameters but the configuration: name → int, in INFO's order."""
@@ -93,7 +102,8 @@ class Build:
     def as_dict(self):
         """JSON-ready: the sizes and the default configuration (flat, polarity by name)."""
         config = config_values(self.config)
-        config["polarity"] = Polarity(config["polarity"]).name.lower()
+        for name in ("polarity", "polarity_l"):
+            config[name] = Polarity(config[name]).name.lower() if config[name] else "none"
         return {**self.sizes(), "config": config}
 
 

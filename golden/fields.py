@@ -71,6 +71,8 @@ BUILD_FIELDS = (
     Field("max_height", "u16", "tallest frame, px", 1),
     Field("max_roi", "u16", "largest ROI side, px", 1),
     Field("max_window", "u8", "largest threshold window (`k_g`, `k_r`)", 3, odd=True),
+    Field("contrast", "u8", "highest `polarity_l`: 3 with the local-contrast stage, 0 without",
+          0, 3),
 )
 
 #: The runtime configuration (:class:`lanner.golden.system.Config`, Kalman parameters flat), in
@@ -79,6 +81,9 @@ CONFIG_FIELDS = (
     Field("k_g", "u8", "global threshold window", **_WINDOW),
     Field("c_g", "i16", "global threshold offset, gray levels", -256, 255),
     Field("polarity", "u8", "global threshold polarity: 1 dark, 2 bright, 3 both", 1, 3),
+    Field("c_l", "u8", "local-contrast threshold, half gray levels", 1),
+    Field("polarity_l", "u8", "local-contrast polarity: 0 none (the stage off), 1 dark, 2 bright, "
+          "3 both", 0, "contrast"),
     Field("k_r", "u8", "ROI thresholds' window (both polarities)", **_WINDOW),
     Field("c_r", "i16", "ROI thresholds' offset, gray levels", -256, 255),
     Field("margin", "u8", "ROI margin around the wingspan, px"),
@@ -173,7 +178,8 @@ def check(fields, values, limit_values=None):
     values : dict
         A value for every field of ``fields`` (and nothing else).
     limit_values : dict, optional
-        The build parameters that bound some fields (``max_window``).
+        The build parameters that bound some fields (``max_window``, ``contrast``): a
+        :meth:`~lanner.golden.build.Build.sizes`.
     """
     names = [field.name for field in fields]
     unknown = sorted(set(values) - set(names))

@@ -30,7 +30,7 @@ __all__ = ["VERSION", "MAGIC_PREFIX", "MAGIC", "END", "HEADER", "TRAILER", "Pack
            "record", "split_records", "RecordError", "RECORD_HEADER", "ERROR_PAYLOAD", "CONFIG",
            "RESULT", "INFO"]
 
-VERSION = 2                 # of this protocol: in the magic and in the INFO record
+VERSION = 3                 # of this protocol: in the magic and in the INFO record
 MAGIC_PREFIX = b"LNR"       # every packet of every version starts with it and its version byte
 MAGIC = MAGIC_PREFIX + bytes([VERSION])     # starts every host → device packet
 END = b"END\x00"            # starts every trailer (not with the prefix: it is no packet's magic)
@@ -119,7 +119,7 @@ def decode_config(payload, build=None):
     """
     values = dict(zip((field.name for field in fields.CONFIG_FIELDS), CONFIG.unpack(payload)))
     fields.check(fields.CONFIG_FIELDS, values,
-                 {"max_window": 255 if build is None else build.max_window})
+                 {"max_window": 255, "contrast": 3} if build is None else build.sizes())
     return config_from_values(values)
 
 

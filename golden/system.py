@@ -99,6 +99,8 @@ class Config(NamedTuple):
     Members
     -------
     k_g, c_g, polarity : global threshold window, offset and polarity.
+    c_l, polarity_l : local-contrast threshold (half gray levels) and polarity, whose marks join
+        the global threshold's (0: the stage off; a build without it takes only 0).
     k_r, c_r : ROI thresholds' window and offset (both polarities).
     margin : ROI margin around the wingspan, px.
     max_passes : recall pass cap.
@@ -114,6 +116,8 @@ class Config(NamedTuple):
     k_g: int = 15
     c_g: int = 20
     polarity: Polarity = Polarity.BOTH
+    c_l: int = 7
+    polarity_l: Polarity = Polarity.BOTH
     k_r: int = 7
     c_r: int = 8
     margin: int = 20

@@ -19,6 +19,8 @@ __all__ = ["board_build", "read_overrides", "apply_overrides", "describe", "fiel
 
 _NAMES = [field.name for field in fields.CONFIG_FIELDS]
 _POLARITIES = {name.lower(): int(value) for name, value in Polarity.__members__.items()}
+#: The polarity fields, which also take a name; the local contrast's may be "none" (off).
+_POLARITY_FIELDS = {"polarity": _POLARITIES, "polarity_l": {"none": 0, **_POLARITIES}}
 
 
 def _value(name, value, where):
@@ -26,8 +28,9 @@ def _value(name, value, where):
     if name not in _NAMES:
         raise ValueError(f"{where}no configuration field {name!r}; the fields are "
                          f"{', '.join(_NAMES)}")
-    if name == "polarity" and isinstance(value, str) and value.lower() in _POLARITIES:
-        return _POLARITIES[value.lower()]
+    names = _POLARITY_FIELDS.get(name, {})
+    if isinstance(value, str) and value.lower() in names:
+        return names[value.lower()]
     if isinstance(value, str):
         try:
             return int(value, 0)
@@ -35,7 +38,7 @@ def _value(name, value, where):
             pass
     if isinstance(value, int) and not isinstance(value, bool):
         return value
-    also = " or dark, bright, both" if name == "polarity" else ""
+    also = f" or {', '.join(names)}" if names else ""
     raise ValueError(f"{where}{name} must be an integer{also}, not {value!r}")
 
 
@@ -89,7 +92,7 @@ def apply_overrides(build, overrides):
     a :class:`~lanner.golden.system.Config`, or ``ValueError`` naming the field, its value and
     the limit."""
     values = {**config_values(build.config), **overrides}
-    fields.check(fields.CONFIG_FIELDS, values, {"max_window": build.max_window})
+    fields.check(fields.CONFIG_FIELDS, values, build.sizes())
     return config_from_values(values)
 
 
@@ -103,11 +106,10 @@ def describe(board, build):
 
 def fields_help(build):
     """The configuration fields, their ranges and ``build``'s defaults, one line each."""
-    defaults = config_values(build.config)
-    defaults["polarity"] = Polarity(defaults["polarity"]).name.lower()
+    defaults = build.as_dict()["config"]
     lines = []
     for field in fields.CONFIG_FIELDS:
-        low, high = fields.limits(field, {"max_window": build.max_window, **defaults})
+        low, high = fields.limits(field, {**build.sizes(), **config_values(build.config)})
         if field.high == "confirm_m":
             high = "confirm_m"
         odd = "odd " if field.odd else ""

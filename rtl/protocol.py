@@ -162,7 +162,7 @@ class PacketDecoder(wiring.Component):
     def _config_ok(self, c):
         """Every field of ``c`` within its range of :data:`~lanner.golden.fields.CONFIG_FIELDS`
         (the checks the wire type makes already left out)."""
-        bounds = {"max_window": self._build.max_window,
+        bounds = {**self._build.sizes(),
                   **{field.name: c[field.name] for field in fields.CONFIG_FIELDS}}
         terms = []
         for field in fields.CONFIG_FIELDS:

@@ -9,7 +9,7 @@ import pytest
 from lanner.bitstream.boards import TARGETS
 from lanner.golden.build import DEFAULT_BUILD, config_values
 from lanner.golden.fields import CONFIG_FIELDS, check
-from lanner.golden.protocol import MAGIC_PREFIX
+from lanner.golden.protocol import MAGIC_PREFIX, VERSION
 from lanner.golden.system import Config, run
 from lanner.golden.top import Device
 from lanner.host import usb as host_usb
@@ -37,7 +37,8 @@ def test_config_prints_a_board_build_and_its_defaults(capsys):
     printed = json.loads(capsys.readouterr().out)
     cynthion = TARGETS["cynthion"].build
     assert printed["board"] == "cynthion" and printed["build"] == cynthion.sizes()
-    assert printed["config"] == {**config_values(cynthion.config), "polarity": "both"}
+    assert printed["config"] == {**config_values(cynthion.config), "polarity": "both",
+                                 "polarity_l": "none"}
     assert main(["config"]) == 0
     assert json.loads(capsys.readouterr().out)["build"] == DEFAULT_BUILD.sizes()
 
@@ -71,7 +72,7 @@ def test_run_help_lists_every_field_and_its_default(capsys):
     text = capsys.readouterr().out
     defaults = config_values(DEFAULT_BUILD.config)
     for field in CONFIG_FIELDS:
-        value = "both" if field.name == "polarity" else defaults[field.name]
+        value = "both" if field.name in ("polarity", "polarity_l") else defaults[field.name]
         assert any(line.split()[:2] == [field.name, str(value)] for line in text.splitlines()), \
             field.name
 
@@ -129,7 +130,8 @@ def test_usb_takes_the_build_from_the_device(frames, tmp_path, monkeypatch, caps
     for args, message in [
             (["--set", "k_g=9"], "the configuration does not fit the device's build: k_g must be "
                                  "an odd integer from 3 to 7 (max_window 7), not 9"),
-            (["--board", "ecpix5-85f"], "the device's build (frames to 640x512, ROI 64, window 7) "
+            (["--board", "ecpix5-85f"], "the device's build (frames to 640x512, ROI 64, window 7, "
+                                       "no local contrast) "
                                        "is not ecpix5-85f's (frames to 2304x2304")]:
         assert main(["run", str(folder), "--backend", "usb", *args, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -149,4 +151,4 @@ def test_usb_device_of_another_version_is_exit_2(frames, tmp_path, monkeypatch, 
     assert main(["run", str(folder), "--backend", "usb", "--out", str(tmp_path / "r.jsonl")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("lanner run: error: the device speaks lanner protocol version 7, "
-                              "this host version 2")
+                              f"this host version {VERSION}")

@@ -14,7 +14,7 @@ import pytest
 
 from lanner.golden.build import DEFAULT_BUILD
 from lanner.golden.kalman import F_COV, Params
-from lanner.golden.protocol import RecordType, decode_info, info_packet, split_records
+from lanner.golden.protocol import VERSION, RecordType, decode_info, info_packet, split_records
 from lanner.golden.roi import MAX_ROI
 from lanner.golden.system import Config, System
 from lanner.golden.threshold import Polarity
@@ -22,6 +22,12 @@ from lanner.golden.top import Device
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 KALMAN = ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit")
+POLARITIES = ("polarity", "polarity_l")
+
+
+def _polarity(value):
+    """A documented polarity: a name (``both``) or a number (``0``, none)."""
+    return Polarity(value) if isinstance(value, int) else Polarity[value.upper()]
 
 
 def documented_defaults():
@@ -48,9 +54,10 @@ def test_the_documented_defaults_are_config_s():
     config = Config()
     fields = set(Config._fields) - {"kalman"} | set(KALMAN) | {"max_roi"}
     assert set(documented) == fields, "docs/system.md's table and Config() name different fields"
-    for name in set(Config._fields) - {"kalman", "polarity"}:
+    for name in set(Config._fields) - {"kalman", *POLARITIES}:
         assert getattr(config, name) == documented[name], name
-    assert config.polarity == Polarity[documented["polarity"].upper()]
+    for name in POLARITIES:
+        assert getattr(config, name) == _polarity(documented[name]), name
     for name in KALMAN:
         raw = getattr(config.kalman, name)
         if name == "miss_limit":
@@ -61,21 +68,26 @@ def test_the_documented_defaults_are_config_s():
 
 
 def documented_builds():
-    """``{board: (max_width, max_height, max_roi, max_window, config)}`` of docs/protocol.md's
-    table of builds; a row names its boards as ``--board NAME``, and its configuration is
-    ``Config()`` or ``Config()`` with `name` value, ... (the documented defaults, changed)."""
+    """``{board: (max_width, max_height, max_roi, max_window, contrast, config)}`` of
+    docs/protocol.md's table of builds; a row names its boards as ``--board NAME``, its local
+    contrast is ``yes`` (3) or ``no`` (0), and its configuration is ``Config()`` or ``Config()``
+    with `name` value, ... (the documented defaults, changed)."""
     text = (DOCS / "protocol.md").read_text()
-    section = text.split("| build | frames | ROI | window | default configuration |", 1)[1]
+    section = text.split("| build | frames | ROI | window | local contrast | default "
+                         "configuration |", 1)[1]
     defaults = documented_defaults()
     found = {}
     for line in section.split("\n\n", 1)[0].strip().splitlines()[1:]:
-        name, frames, roi, window, config = (cell.strip() for cell in line.strip("| ").split("|"))
+        name, frames, roi, window, contrast, config = (cell.strip()
+                                                       for cell in line.strip("| ").split("|"))
+        contrast = {"yes": 3, "no": 0}[contrast.split(" ")[0]]
         width, height = (int(v) for v in frames.split("×"))
         assert config.startswith("`Config()`"), line
         changed = {key: int(value) for key, value in re.findall(r"`(\w+)` (-?\d+)", config)}
         assert set(changed) <= set(defaults), line
         for board in re.findall(r"`--board ([\w-]+)`", name):
-            found[board] = (width, height, int(roi), int(window), {**defaults, **changed})
+            found[board] = (width, height, int(roi), int(window), contrast,
+                            {**defaults, **changed})
     return found
 
 
@@ -101,7 +113,7 @@ def hardware_builds():
 def expected_config(documented):
     """A :class:`Config` of documented values (Kalman ones in px², rounded to fixed point)."""
     values = {name: documented[name] for name in Config._fields if name != "kalman"}
-    values["polarity"] = Polarity[documented["polarity"].upper()]
+    values.update({name: _polarity(documented[name]) for name in POLARITIES})
     kalman = {name: documented[name] if name == "miss_limit"
               else round(documented[name] * (1 << F_COV)) for name in KALMAN}
     return Config(**values, kalman=Params(**kalman))
@@ -119,22 +131,22 @@ def test_power_on_configuration_per_board(board):
     with (``Build.config``: the gateware's configuration register and the golden device start
     with it, and INFO reports it) as docs/protocol.md's table gives them."""
     from lanner.bitstream.boards import TARGETS
-    width, height, roi, window, documented = documented_builds()[board]
+    width, height, roi, window, contrast, documented = documented_builds()[board]
     build = TARGETS[board].build
     assert build.sizes() == {"max_width": width, "max_height": height, "max_roi": roi,
-                             "max_window": window}
+                             "max_window": window, "contrast": contrast}
     assert hardware_builds()[board] == (width, height, window, roi), "docs/hardware.md differs"
     assert build.config == expected_config(documented)
     device = Device(build)
     assert device.config == build.config
     [(kind, _, payload)], rest = split_records(device.feed(info_packet(0)))
     assert kind == RecordType.INFO and rest == b""
-    assert decode_info(payload) == (2, build)
+    assert decode_info(payload) == (VERSION, build)
 
 
 def test_the_default_build_is_documented():
     """``DEFAULT_BUILD`` (golden and sim backends without a board): docs/protocol.md's first
     row, ``Config()`` with windows up to 15."""
     assert DEFAULT_BUILD.sizes() == dict(max_width=2304, max_height=2304, max_roi=128,
-                                         max_window=15)
+                                         max_window=15, contrast=3)
     assert DEFAULT_BUILD.config == Config() == expected_config(documented_defaults())

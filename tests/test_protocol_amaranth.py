@@ -93,7 +93,7 @@ def edge_configurations(build):
     payloads = []
     for field in CONFIG_FIELDS:
         _, wire_low, wire_high = WIRE[field.wire]
-        low, high = limits(field, {"max_window": build.max_window, **base})
+        low, high = limits(field, {**build.sizes(), **base})
         for value in sorted({low - 1, low, low + 1, high - 1, high, high + 1}):
             if wire_low <= value <= wire_high:
                 values = {**base, field.name: value}

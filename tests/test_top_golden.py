@@ -250,7 +250,7 @@ def test_info_says_the_version_and_the_build_and_changes_nothing():
 
 def test_a_packet_of_another_version_is_answered_with_this_version():
     frames, _ = moving_target(frames=2)
-    for version in (0, 1, 3, ord("L")):
+    for version in (0, 1, VERSION + 1, ord("L")):
         other = bytearray(frame_packet(frames[0], 1))
         other[len(MAGIC) - 1] = version
         out = Device().feed(b"xy" + bytes(other) + frame_packet(frames[1], 2))
@@ -278,28 +278,28 @@ def test_split_records_checks_every_crc_and_keeps_what_came_before():
 
 
 class _OtherVersionDevice:
-    """A device of protocol version 3: every packet of this host's version is another's to it."""
+    """A device of protocol version 4: every packet of this host's version is another's to it."""
 
     def feed(self, data):
-        return record(RecordType.ERROR, NO_SEQ, ERROR_PAYLOAD.pack(Error.BAD_VERSION, 3)) \
+        return record(RecordType.ERROR, NO_SEQ, ERROR_PAYLOAD.pack(Error.BAD_VERSION, VERSION + 1)) \
             if data.startswith(MAGIC[:3]) else b""
 
 
 class _OtherInfoDevice(Device):
-    """A device that answers INFO as one of version 3 would (its INFO laid out otherwise)."""
+    """A device that answers INFO as one of version 4 would (its INFO laid out otherwise)."""
 
     def feed(self, data):
         out = super().feed(data)
         found = records(out)
         if found and found[0][0] == RecordType.INFO:
-            return record(RecordType.INFO, found[0][1], bytes([3, 1, 2, 3]))
+            return record(RecordType.INFO, found[0][1], bytes([VERSION + 1, 1, 2, 3]))
         return out
 
 
 @pytest.mark.parametrize("device", [_OtherVersionDevice, _OtherInfoDevice])
 def test_a_device_of_another_version_is_named_with_both_versions(device):
     session = Session(DeviceTransport(device()), timeout=0.1)
-    with pytest.raises(VersionError, match=f"the device speaks lanner protocol version 3, this "
+    with pytest.raises(VersionError, match=f"the device speaks lanner protocol version {VERSION + 1}, this "
                                            f"host version {VERSION}"):
         session.configure()
 
