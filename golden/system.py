@@ -33,6 +33,7 @@ from . import _check
 from .blobs import fast_gated_candidate, fast_sky_limit, gated_candidate, sky_limit
 from .centroid import EMPTY, Moments
 from .confirm import Confirmation
+from .contrast import contrast, fast_contrast
 from .gray import fast_gray, gray
 from .kalman import F_POS, Kalman, Params, Status as TrackStatus
 from .recall import MAX_PASSES
@@ -64,17 +65,21 @@ class Stages(NamedTuple):
         blob's moments or None).
     segment : callable
         (gray ROI, binary ROI, k, c, max_passes) → :class:`~lanner.golden.segment.Segmentation`.
+    contrast : callable
+        (gray image, s, d, c_l, polarity) → binary image: the local-contrast marks
+        (:mod:`~lanner.golden.contrast`). No step runs it yet.
     """
     gray: Callable
     threshold: Callable
     sky_limit: Callable
     gate: Callable
     segment: Callable
+    contrast: Callable
 
 
-REFERENCE = Stages(gray, adaptive_threshold, sky_limit, gated_candidate, segment)
+REFERENCE = Stages(gray, adaptive_threshold, sky_limit, gated_candidate, segment, contrast)
 FAST = Stages(fast_gray, fast_adaptive_threshold, fast_sky_limit, fast_gated_candidate,
-              fast_segment)
+              fast_segment, fast_contrast)
 
 
 class Status(enum.IntEnum):

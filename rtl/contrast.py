@@ -1,0 +1,145 @@
+"""Local-contrast kernel, the twin of :mod:`lanner.golden.contrast`."""
+
+from amaranth.hdl import *
+from amaranth.lib import data, stream, wiring
+from amaranth.lib.wiring import In, Out
+from amaranth.utils import bits_for
+
+from ..golden.contrast import DIRECTIONS
+from ..golden.threshold import Polarity
+from .stream import Register, check_lanes, pixel_layout, frame_layout, map_beats
+from .window import WindowGenerator, check_max_width, check_positive
+
+__all__ = ["LocalContrast", "Polarity", "C_L_MIN", "C_L_MAX"]
+
+#: Range of the runtime threshold ``c_l`` (half grey levels): the scores lie within ±510
+#: grey levels·2s², so -511 marks every pixel and 511 none.
+C_L_MIN, C_L_MAX = -512, 511
+
+_ROWS = ("top", "middle", "bottom")     # the cell rows, at oy = -d, 0, d
+
+
+def _tree_sum(values):
+    """A balanced adder tree: log2(n) adders deep, not n - 1 (timing)."""
+    while len(values) > 1:
+        values = [a + b for a, b in zip(values[::2], values[1::2])] + values[len(values) & ~1:]
+    return values[0]
+
+
+class LocalContrast(wiring.Component):
+    """Marks pixels whose s×s centre cell is brighter and/or darker than both cells of every
+    opposite neighbour pair at distance ``d`` by at least ``c_l / 2`` grey levels.
+
+    One pixel per clock per lane, on the shared window generator with a window of side
+    ``2d + s``, border replicated. Each column of the window is reduced to the sums of its s
+    pixels in the top, middle and bottom cell rows before the horizontal shift register, which
+    therefore holds three sums per column. With ``C`` the centre cell's sum and ``V_k`` the
+    four pair sums, the comparisons are division-free: bright when ``V_k <= 2C − c_l·s²`` for
+    every k, dark when ``V_k >= 2C + c_l·s²`` for every k. Bit-exact with
+    :func:`lanner.golden.contrast.contrast`.
+
+    Parameters
+    ----------
+    max_width : int
+        Widest frame accepted, in pixels (a multiple of ``lanes``).
+    s : int
+        Cell side, odd, at least 1.
+    d : int
+        Cell distance, at least 1.
+    lanes : int
+        Pixels per beat: 1, 2 or 4.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
+
+    Members
+    -------
+    i : ``In(stream.Signature(pixel_layout(8, lanes)))``
+        Gray pixels.
+    o : ``Out(stream.Signature(pixel_layout(1, lanes)))``
+        The marks, same geometry and markers.
+    c_l : ``In(signed(10), init=7)``
+        Threshold in half grey levels, from -512 to 511. Hold it (and ``polarity``) while a
+        frame is in flight; a change takes effect one cycle later.
+    polarity : ``In(2, init=Polarity.BOTH)``
+        :class:`Polarity`: 1 dark, 2 bright, 3 both; 0 marks nothing.
+    error : ``Out(1)``
+        Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
+    """
+
+    def __init__(self, *, max_width, s=3, d=3, lanes=1, well_formed=False):
+        if not isinstance(s, int) or isinstance(s, bool) or s < 1 or s % 2 == 0:
+            raise ValueError(f"Cell side must be an odd integer of at least 1, not {s!r}")
+        self._s = s
+        self._d = check_positive(d, "Cell distance")
+        self._lanes = check_lanes(lanes)
+        self._max_width = check_max_width(max_width, lanes)
+        self._well_formed = well_formed
+        super().__init__({
+            "i": In(stream.Signature(pixel_layout(8, lanes))),
+            "o": Out(stream.Signature(pixel_layout(1, lanes))),
+            "c_l": In(signed(10), init=7),
+            "polarity": In(2, init=Polarity.BOTH),
+            "error": Out(1),
+        })
+
+    @property
+    def window(self):
+        """Side of the window: ``2d + s``."""
+        return 2 * self._d + self._s
+
+    def _column(self, pixels):
+        """The sums of the s pixels of each cell row in one window column (element 0 the top)."""
+        s, d = self._s, self._d
+        width = bits_for(255 * s)
+        return Cat(*(_tree_sum(pixels[n * d:n * d + s])[:width] for n in range(len(_ROWS))))
+
+    def elaborate(self, platform):
+        m = Module()
+        s, d, lanes = self._s, self._d, range(self._lanes)
+        pair_bits = bits_for(510 * s * s)
+        column_layout = data.StructLayout({row: unsigned(bits_for(255 * s)) for row in _ROWS})
+        m.submodules.window = window = WindowGenerator(
+            unsigned(8), k=self.window, max_width=self._max_width, lanes=self._lanes,
+            column=self._column, column_shape=column_layout, well_formed=self._well_formed)
+        wiring.connect(m, wiring.flipped(self.i), window.i)
+        # c_l·s², registered: the product stays out of the pixel path.
+        margin = Signal(signed(bits_for(512 * s * s) + 1))
+        m.d.sync += margin.eq(self.c_l * (s * s))
+
+        # Stage 1, behind a register (timing): the centre's sum, doubled, and the pair sums.
+        sums_layout = data.StructLayout({"twice": unsigned(pair_bits),
+                                         "pairs": data.ArrayLayout(unsigned(pair_bits), 4)})
+        terms_layout = frame_layout(data.ArrayLayout(sums_layout, self._lanes))
+        terms = stream.Signature(terms_layout).create()
+        map_beats(m, window.o, terms)
+        for lane in lanes:
+            columns = window.o.p.data[lane]
+
+            def cell(oy, ox):
+                row = _ROWS[oy // d + 1]
+                return _tree_sum([columns[d + ox + j][row] for j in range(s)])
+
+            m.d.comb += terms.p.data[lane].twice.eq(2 * cell(0, 0))
+            for k, (dy, dx) in enumerate(DIRECTIONS):
+                m.d.comb += terms.p.data[lane].pairs[k].eq(
+                    cell(dy * d, dx * d) + cell(-dy * d, -dx * d))
+        m.submodules.terms = terms_reg = Register(terms_layout)
+        wiring.connect(m, terms, terms_reg.i)
+
+        # Stage 2, behind the output register: every pair against 2C ∓ c_l·s².
+        marked = stream.Signature(self.o.p.shape()).create()
+        map_beats(m, terms_reg.o, marked)
+        for lane in lanes:
+            t = terms_reg.o.p.data[lane]
+            bright_limit = t.twice - margin
+            dark_limit = t.twice + margin
+            bright = Cat(*(t.pairs[k] <= bright_limit for k in range(4))).all()
+            dark = Cat(*(t.pairs[k] >= dark_limit for k in range(4))).all()
+            m.d.comb += marked.p.data[lane].eq((self.polarity[0] & dark)
+                                                | (self.polarity[1] & bright))
+        m.submodules.out = out = Register(self.o.p.shape())
+        wiring.connect(m, marked, out.i)
+        wiring.connect(m, out.o, wiring.flipped(self.o))
+        m.d.comb += self.error.eq(window.error)
+        return m
