@@ -15,6 +15,7 @@ import pytest
 from lanner.golden.blobs import (BlobTable, _roots, blobs, fast_blobs, fast_gated_candidate,
                                  fast_sky_limit, gated_candidate, select, sky_limit)
 from lanner.golden.centroid import Moments, centroid, gated
+from lanner.golden.contrast import contrast, fast_contrast
 from lanner.golden.gray import fast_gray, gray
 from lanner.golden.kalman import Params
 from lanner.golden.morph import close, fast_close
@@ -25,6 +26,7 @@ from lanner.golden.system import FAST, REFERENCE, Config, System
 from lanner.golden.threshold import (FAST_MAX_K, Polarity, _sum_depth, adaptive_threshold,
                                      box_sum, fast_adaptive_threshold, rounded_mean)
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
+from contrast_cases import near_tie_cases
 from recall_cases import ADVERSARIAL
 from synthetic import moving_target
 from test_golden import random_binary, random_gray, random_shape
@@ -147,6 +149,67 @@ def test_threshold_rejects_as_the_definition():
                           ((np.zeros((4, 4), np.uint8), 3, 0, "sideways"), "polarity")):
         with pytest.raises(ValueError, match=message):
             fast_adaptive_threshold(*args)
+
+
+# --- local contrast -----------------------------------------------------------------------------
+
+def assert_contrast_equal(image, s, d, c_l, polarity, where):
+    got = fast_contrast(image, s, d, c_l, polarity)
+    want = contrast(image, s, d, c_l, polarity)
+    assert got.dtype == bool and got.shape == image.shape
+    if not np.array_equal(got, want):
+        row, col = np.argwhere(got != want)[0]
+        pytest.fail(f"{where}: s {s}, d {d}, c_l {c_l}, {polarity!r}: row {row}, column {col}, "
+                    f"expected {want[row, col]}, got {got[row, col]}")
+
+
+def test_contrast_random():
+    rng = np.random.default_rng(31)
+    for case in range(200):
+        shape = random_shape(rng)
+        s, d = int(rng.choice([1, 3, 5, 7, 13])), int(rng.integers(1, 7))   # 13: int32 sums
+        c_l = int(rng.integers(-600, 601)) if case % 5 == 0 else int(rng.integers(-4, 20))
+        assert_contrast_equal(random_gray(rng, shape), s, d, c_l,
+                              Polarity(int(rng.integers(1, 4))), f"case {case}")
+
+
+@pytest.mark.parametrize("shape", EDGE_SHAPES)
+def test_contrast_edge_cases(shape):
+    """1×1, one row, one column, windows larger than the image, all-0, all-255, two levels;
+    thresholds at and past the ends of the scores (±510 grey levels·2s²)."""
+    for name, image in edge_images(shape, np.random.default_rng(5)).items():
+        for s, d in ((1, 1), (3, 3), (5, 2), (11, 1)):
+            for c_l in (-511, -510, -1, 0, 1, 7, 510, 511):
+                for polarity in Polarity:
+                    assert_contrast_equal(image, s, d, c_l, polarity, f"{name} {shape}")
+
+
+@pytest.mark.parametrize("s, d", [(1, 1), (3, 3), (3, 2), (5, 4)])
+def test_contrast_near_ties(s, d):
+    """Scores exactly at c_l·s² and one step either side, bright and dark."""
+    frames, thresholds = near_tie_cases(np.random.default_rng(s + d), [(17, 20), (21, 16),
+                                                                       (9, 40)], s, d)
+    for c_l in thresholds:
+        for n, frame in enumerate(frames):
+            for polarity in Polarity:
+                assert_contrast_equal(frame, s, d, c_l, polarity, f"frame {n}")
+
+
+def test_contrast_on_the_bundled_real_frame():
+    image = gray(cv2.imread(str(ASSET), cv2.IMREAD_COLOR))
+    for s, d, c_l in ((3, 3, 7), (1, 2, 4), (5, 4, 3)):
+        for polarity in Polarity:
+            assert_contrast_equal(image, s, d, c_l, polarity, ASSET.name)
+
+
+def test_contrast_rejects_as_the_definition():
+    for args, message in (((np.zeros((4, 4), np.int16),), "uint8"),
+                          ((np.zeros((4, 4), np.uint8), 2), "odd integer of at least 1"),
+                          ((np.zeros((4, 4), np.uint8), 3, 0), "positive integer"),
+                          ((np.zeros((4, 4), np.uint8), 3, 3, 0.5), "integer"),
+                          ((np.zeros((4, 4), np.uint8), 3, 3, 7, "sideways"), "polarity")):
+        with pytest.raises(ValueError, match=message):
+            fast_contrast(*args)
 
 
 # --- sky limit, blob table, gate stage ----------------------------------------------------------
