@@ -1,6 +1,6 @@
 """The per-frame system of ``docs/system.md``, in the gateware's exact integer arithmetic.
 
-For every frame: global adaptive threshold → gate (sky rows while acquiring, the ROI while
+For every frame: global adaptive threshold, ORed with the local contrast → gate (sky rows while acquiring, the ROI while
 tracking) → gated centroid and blob table → ROI capture (the window was fixed before the frame)
 → ROI segmentation with recall → measurement → integer Kalman step → confirmation → the next
 frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the gateware top
@@ -41,6 +41,9 @@ from .roi import MAX_ROI, Window, capture
 from .segment import fast_segment, segment
 from .threshold import Polarity, adaptive_threshold, fast_adaptive_threshold
 
+#: The local-contrast stage's cells: 3×3 at distance 3 (``docs/system.md`` step 2).
+CONTRAST_CELL, CONTRAST_DISTANCE = 3, 3
+
 
 class Stages(NamedTuple):
     """The pixel operators that :meth:`System.step` runs, one function per stage.
@@ -67,7 +70,7 @@ class Stages(NamedTuple):
         (gray ROI, binary ROI, k, c, max_passes) → :class:`~lanner.golden.segment.Segmentation`.
     contrast : callable
         (gray image, s, d, c_l, polarity) → binary image: the local-contrast marks
-        (:mod:`~lanner.golden.contrast`). No step runs it yet.
+        (:mod:`~lanner.golden.contrast`), ORed into the global threshold's.
     """
     gray: Callable
     threshold: Callable
@@ -252,6 +255,9 @@ class System:
         gate = tuple(window) if self.tracking else (0, 0, width, sky)
 
         binary = stages.threshold(image, cfg.k_g, cfg.c_g, cfg.polarity)
+        if cfg.polarity_l:
+            binary |= stages.contrast(image, CONTRAST_CELL, CONTRAST_DISTANCE, cfg.c_l,
+                                      cfg.polarity_l)
         if cfg.sky_density:
             self.sky_estimate = stages.sky_limit(binary, cfg.sky_density)
         moments, blob = stages.gate(binary, gate, cfg.blob_max, cfg.blob_min)

@@ -25,7 +25,8 @@ def system_vectors():
     for n, meta in enumerate(json.loads(str(data["meta"]))):
         fields = dict(meta["config"])
         kalman = Params(**fields.pop("kalman"))
-        config = Config(**dict(fields, polarity=Polarity(fields["polarity"])), kalman=kalman)
+        config = Config(**dict(fields, polarity=Polarity(fields["polarity"]),
+                               polarity_l=Polarity(fields["polarity_l"])), kalman=kalman)
         frames = [data[f"s{n}_f{m}"] for m in range(meta["frames"])]
         sequences.append((meta["name"], config, frames, meta["horizons"],
                           data[f"s{n}_records"].tolist()))

@@ -22,7 +22,7 @@ derived from the model it checks cannot fail. What it computes:
   ``docs/kernels.md`` define it, pixel by pixel in raster order.
 * ``device_vectors.npz``: a host byte stream (a configuration, an INFO, gray and colour frames,
   a corrupted frame, stray bytes, a packet of another protocol version, a reset) for the default
-  build and the device's answer, encoded from ``docs/protocol.md``'s tables (protocol version 2)
+  build and the device's answer, encoded from ``docs/protocol.md``'s tables (protocol version 3)
   with Python's ``struct`` and ``binascii.crc_hqx``.
 
 Rerun it only when a document's semantics change on purpose, and say so in the commit.
@@ -145,7 +145,8 @@ def kalman_sequences(rng):
 
 # --- Per-frame system (docs/system.md) --------------------------------------------------------
 
-DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "k_r": 7, "c_r": 8, "margin": 20,
+DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 7, "polarity_l": 3, "k_r": 7,
+                  "c_r": 8, "margin": 20,
                   "max_passes": 32, "blob_max": 96, "blob_min": 3, "sky_margin": 8,
                   "sky_density": 20, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
 EMPTY = (0,) * 7
@@ -161,6 +162,30 @@ def threshold(gray, k, c, polarity):
         out |= dark(gray)
     if polarity & 2:
         out |= dark(255 - gray)
+    return out
+
+
+def local_contrast(gray, c_l, polarity, s=3, d=3):
+    """docs/kernels.md's local contrast: the s×s cell sums around each pixel of the image with
+    its border replicated, the centre's C and the four opposite pairs' sums V at distance d;
+    bright where every V <= 2C - c_l·s², dark where every V >= 2C + c_l·s² (OpenCV's
+    unnormalised box filter on the padded image for the cell sums)."""
+    r = d + s // 2
+    padded = cv2.copyMakeBorder(gray, r, r, r, r, cv2.BORDER_REPLICATE).astype(np.float64)
+    sums = cv2.filter2D(padded, -1, np.ones((s, s)), borderType=cv2.BORDER_CONSTANT)
+    rows, cols = gray.shape
+
+    def cell(oy, ox):
+        return sums[r + oy:r + oy + rows, r + ox:r + ox + cols]
+
+    twice = 2 * cell(0, 0)
+    pairs = [cell(dy * d, dx * d) + cell(-dy * d, -dx * d)
+             for dy, dx in ((0, 1), (1, 1), (1, 0), (1, -1))]
+    out = np.zeros(gray.shape, bool)
+    if polarity & 2:
+        out |= np.all([v <= twice - c_l * s * s for v in pairs], axis=0)
+    if polarity & 1:
+        out |= np.all([v >= twice + c_l * s * s for v in pairs], axis=0)
     return out
 
 
@@ -250,6 +275,8 @@ class System:
             h = max(min(h, sky - y), 0)
         gate = (x, y, w, h) if self.tracking else (0, 0, width, sky)
         b1 = threshold(gray, cfg["k_g"], cfg["c_g"], cfg["polarity"])
+        if cfg["polarity_l"]:
+            b1 |= local_contrast(gray, cfg["c_l"], cfg["polarity_l"])
         if cfg["sky_density"]:
             counts = np.count_nonzero(b1, axis=1)
             dense = np.flatnonzero(counts >= max(width // cfg["sky_density"], 1))
@@ -367,14 +394,15 @@ def system_sequences(rng):
 # --- Device on its byte streams (docs/protocol.md) --------------------------------------------
 
 HEADER = struct.Struct("<4sBBHHHhIH")
-CONFIG = struct.Struct("<BhBBhBBBHBBBBIIIIIB")
+CONFIG = struct.Struct("<BhBBBBhBBBHBBBBIIIIIB")
 MOMENTS = "IQQHHHH"
 RESULT = struct.Struct("<IBB" + MOMENTS + MOMENTS + "H" + "HHHH" + "B" + MOMENTS + "BB" + "iii"
                        + "iiiIIIBBB")
 NO_HORIZON = -32768
-VERSION = 2
-#: The default build (docs/protocol.md): frames to 2304 x 2304, ROI 128, window 15; INFO's sizes.
-BUILD = struct.pack("<HHHB", 2304, 2304, 128, 15)
+VERSION = 3
+#: The default build (docs/protocol.md): frames to 2304 x 2304, ROI 128, window 15, the local
+#: contrast; INFO's sizes.
+BUILD = struct.pack("<HHHBB", 2304, 2304, 128, 15, 3)
 
 
 def crc16(data):
@@ -398,8 +426,8 @@ def frame_packet(image, seq, horizon=None):
 def config_payload(config):
     k = config["kalman"]
     return CONFIG.pack(*(config[name] for name in (
-        "k_g", "c_g", "polarity", "k_r", "c_r", "margin", "max_passes", "blob_max", "blob_min",
-        "sky_margin", "sky_density", "confirm_n", "confirm_m")),
+        "k_g", "c_g", "polarity", "c_l", "polarity_l", "k_r", "c_r", "margin", "max_passes",
+        "blob_max", "blob_min", "sky_margin", "sky_density", "confirm_n", "confirm_m")),
         *(k[name] for name in ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit")))
 
 
@@ -411,7 +439,7 @@ def record(magic, seq, payload=b""):
 def device_vectors(sequence):
     """The host stream and the device's answer, built packet by packet."""
     _, config, frames, horizons = sequence
-    config = dict(config, k_g=11, c_g=16, c_r=6)
+    config = dict(config, k_g=11, c_g=16, c_r=6, c_l=12, polarity_l=1)
     stream, answer = bytearray(), bytearray()
     system = System(config)
 
