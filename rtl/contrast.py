@@ -48,6 +48,10 @@ class LocalContrast(wiring.Component):
         Cell distance, at least 1.
     lanes : int
         Pixels per beat: 1, 2 or 4.
+    marked : bool
+        Whether each input pixel carries a mark in bit 0 and its gray value in bits 1 to 8 (a
+        threshold's ``keep_pixel`` output): the kernel then ORs its own marks into that bit and
+        keeps the gray value, so that its marks join another kernel's, aligned, in series.
     well_formed : bool
         The input is well-formed by construction (inside the top): the malformed-frame checks
         are left out (:class:`~lanner.rtl.frame.FramePosition`).
@@ -55,9 +59,10 @@ class LocalContrast(wiring.Component):
     Members
     -------
     i : ``In(stream.Signature(pixel_layout(8, lanes)))``
-        Gray pixels.
+        Gray pixels (``pixel_layout(9, lanes)``, marked, with ``marked``).
     o : ``Out(stream.Signature(pixel_layout(1, lanes)))``
-        The marks, same geometry and markers.
+        The marks, same geometry and markers (``pixel_layout(9, lanes)`` with ``marked``: the
+        input's mark ORed with this kernel's, and the gray value).
     c_l : ``In(signed(10), init=7)``
         Threshold in half grey levels, from -512 to 511. Hold it (and ``polarity``) while a
         frame is in flight; a change takes effect one cycle later.
@@ -67,7 +72,7 @@ class LocalContrast(wiring.Component):
         Strobe: one cycle for each malformed input frame (``docs/malformed.md``).
     """
 
-    def __init__(self, *, max_width, s=3, d=3, lanes=1, well_formed=False):
+    def __init__(self, *, max_width, s=3, d=3, lanes=1, marked=False, well_formed=False):
         if not isinstance(s, int) or isinstance(s, bool) or s < 1 or s % 2 == 0:
             raise ValueError(f"Cell side must be an odd integer of at least 1, not {s!r}")
         self._s = s
@@ -75,9 +80,10 @@ class LocalContrast(wiring.Component):
         self._lanes = check_lanes(lanes)
         self._max_width = check_max_width(max_width, lanes)
         self._well_formed = well_formed
+        self._marked = bool(marked)
         super().__init__({
-            "i": In(stream.Signature(pixel_layout(8, lanes))),
-            "o": Out(stream.Signature(pixel_layout(1, lanes))),
+            "i": In(stream.Signature(pixel_layout(9 if marked else 8, lanes))),
+            "o": Out(stream.Signature(pixel_layout(9 if marked else 1, lanes))),
             "c_l": In(signed(10), init=7),
             "polarity": In(2, init=Polarity.BOTH),
             "error": Out(1),
@@ -89,18 +95,25 @@ class LocalContrast(wiring.Component):
         return 2 * self._d + self._s
 
     def _column(self, pixels):
-        """The sums of the s pixels of each cell row in one window column (element 0 the top)."""
+        """The sums of the s pixels of each cell row in one window column (element 0 the top),
+        and with ``marked`` the column's centre pixel as it came in."""
         s, d = self._s, self._d
         width = bits_for(255 * s)
-        return Cat(*(_tree_sum(pixels[n * d:n * d + s])[:width] for n in range(len(_ROWS))))
+        gray = [pixel[1:] for pixel in pixels] if self._marked else pixels
+        kept = [pixels[len(pixels) // 2]] if self._marked else []
+        return Cat(*(_tree_sum(gray[n * d:n * d + s])[:width] for n in range(len(_ROWS))),
+                   *kept)
 
     def elaborate(self, platform):
         m = Module()
         s, d, lanes = self._s, self._d, range(self._lanes)
         pair_bits = bits_for(510 * s * s)
-        column_layout = data.StructLayout({row: unsigned(bits_for(255 * s)) for row in _ROWS})
+        # With marks, the centre pixel rides along (its mark and gray value, `kept`).
+        kept = {"kept": unsigned(9)} if self._marked else {}
+        column_layout = data.StructLayout({**{row: unsigned(bits_for(255 * s)) for row in _ROWS},
+                                           **kept})
         m.submodules.window = window = WindowGenerator(
-            unsigned(8), k=self.window, max_width=self._max_width, lanes=self._lanes,
+            unsigned(9 if self._marked else 8), k=self.window, max_width=self._max_width, lanes=self._lanes,
             column=self._column, column_shape=column_layout, well_formed=self._well_formed)
         wiring.connect(m, wiring.flipped(self.i), window.i)
         # c_l·s², registered: the product stays out of the pixel path.
@@ -109,7 +122,8 @@ class LocalContrast(wiring.Component):
 
         # Stage 1, behind a register (timing): the centre's sum, doubled, and the pair sums.
         sums_layout = data.StructLayout({"twice": unsigned(pair_bits),
-                                         "pairs": data.ArrayLayout(unsigned(pair_bits), 4)})
+                                         "pairs": data.ArrayLayout(unsigned(pair_bits), 4),
+                                         **kept})
         terms_layout = frame_layout(data.ArrayLayout(sums_layout, self._lanes))
         terms = stream.Signature(terms_layout).create()
         map_beats(m, window.o, terms)
@@ -121,6 +135,8 @@ class LocalContrast(wiring.Component):
                 return _tree_sum([columns[d + ox + j][row] for j in range(s)])
 
             m.d.comb += terms.p.data[lane].twice.eq(2 * cell(0, 0))
+            if self._marked:
+                m.d.comb += terms.p.data[lane].kept.eq(columns[self.window // 2].kept)
             for k, (dy, dx) in enumerate(DIRECTIONS):
                 m.d.comb += terms.p.data[lane].pairs[k].eq(
                     cell(dy * d, dx * d) + cell(-dy * d, -dx * d))
@@ -136,8 +152,11 @@ class LocalContrast(wiring.Component):
             dark_limit = t.twice + margin
             bright = Cat(*(t.pairs[k] <= bright_limit for k in range(4))).all()
             dark = Cat(*(t.pairs[k] >= dark_limit for k in range(4))).all()
-            m.d.comb += marked.p.data[lane].eq((self.polarity[0] & dark)
-                                                | (self.polarity[1] & bright))
+            hit = (self.polarity[0] & dark) | (self.polarity[1] & bright)
+            if self._marked:
+                m.d.comb += marked.p.data[lane].eq(Cat(t.kept[0] | hit, t.kept[1:]))
+            else:
+                m.d.comb += marked.p.data[lane].eq(hit)
         m.submodules.out = out = Register(self.o.p.shape())
         wiring.connect(m, marked, out.i)
         wiring.connect(m, out.o, wiring.flipped(self.o))

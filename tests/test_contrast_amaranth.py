@@ -30,7 +30,7 @@ def frames_for(rng, lanes, s=3):
 
 
 def run(frames, s, d, c_l, polarity, seed, lanes, tmp_path, expected=None, max_width=64,
-        well_formed=False):
+        well_formed=False, marked=False):
     if expected is None:
         expected = [contrast(f, s, d, c_l, polarity).astype(int) for f in frames]
 
@@ -39,10 +39,10 @@ def run(frames, s, d, c_l, polarity, seed, lanes, tmp_path, expected=None, max_w
         ctx.set(dut.polarity, int(polarity))
 
     check_stream_kernel(
-        lambda: LocalContrast(max_width=max_width, s=s, d=d, lanes=lanes,
+        lambda: LocalContrast(max_width=max_width, s=s, d=d, lanes=lanes, marked=marked,
                               well_formed=well_formed),
-        frames, expected,
-        lanes=lanes, in_layout=pixel_layout(8, lanes), out_layout=pixel_layout(1, lanes),
+        frames, expected, lanes=lanes, in_layout=pixel_layout(9 if marked else 8, lanes),
+        out_layout=pixel_layout(9 if marked else 1, lanes),
         seed=seed, gaps=GAPS[seed % 3], setup=setup, vcd=tmp_path / "contrast.vcd",
         idle_limit=4000)
 
@@ -62,6 +62,22 @@ def test_contrast_amaranth_lanes1(s, d, seed, well_formed, tmp_path):
 def test_contrast_amaranth_multilane(seed, lanes, s, d, tmp_path):
     rng = np.random.default_rng(seed)
     run(frames_for(rng, lanes, s), s, d, 5, Polarity.BOTH, seed, lanes, tmp_path)
+
+
+@pytest.mark.parametrize("lanes, seed, well_formed", [(1, 1, True), (1, 2, False),
+                                                      (2, 3, False), (4, 2, True)])
+def test_contrast_amaranth_marked(lanes, seed, well_formed, tmp_path):
+    """``marked``, as the top runs it after the threshold: each pixel's incoming mark (bit 0)
+    ORed with the kernel's, its gray value (bits 1 to 8) kept, both aligned with the marks."""
+    rng = np.random.default_rng(seed)
+    frames = frames_for(rng, lanes)
+    marks = [rng.random(f.shape) < 0.2 for f in frames]
+    polarity = Polarity(seed)
+    inputs = [m | f.astype(int) << 1 for f, m in zip(frames, marks)]
+    expected = [(m | contrast(f, 3, 3, 6, polarity)) | f.astype(int) << 1
+                for f, m in zip(frames, marks)]
+    run(inputs, 3, 3, 6, polarity, seed, lanes, tmp_path, expected, well_formed=well_formed,
+        marked=True)
 
 
 @pytest.mark.parametrize("lanes, s, d, seed", [(1, 3, 3, 1), (1, 1, 1, 2), (1, 5, 4, 3),
