@@ -24,9 +24,10 @@ from ..golden import fields
 from ..golden.build import Build, config_values
 from ..golden.kalman import F_POS, Status as TrackStatus
 from ..golden.protocol import RESULT, Error, NO_HORIZON
-from ..golden.system import Flags, Status
+from ..golden.system import CONTRAST_CELL, CONTRAST_DISTANCE, Flags, Status
 from .blobs import Blobs, SkyLimit
 from .compare import greater_than, less_than
+from .contrast import LocalContrast
 from .centroid import Centroid, moments_layout
 from .kalman import KalmanFilter
 from .protocol import EventKind, PacketDecoder, RecordEncoder, RecordKind, config_layout
@@ -163,7 +164,15 @@ class Top(wiring.Component):
         m.submodules.pixels_reg = pixels_reg = Register(pixel_layout(8))
         wiring.connect(m, decoder.pixels, pixels_reg.i)
         wiring.connect(m, pixels_reg.o, threshold.i[0])
-        wiring.connect(m, threshold.o0, binary.i)
+        if build.contrast:
+            # The local contrast's marks join the threshold's in series: its input carries the
+            # threshold's mark beside the gray pixel (docs/system.md step 2).
+            m.submodules.contrast = contrast = LocalContrast(
+                max_width=width_max, s=CONTRAST_CELL, d=CONTRAST_DISTANCE, marked=True, **checks)
+            wiring.connect(m, threshold.o0, contrast.i)
+            wiring.connect(m, contrast.o, binary.i)
+        else:
+            wiring.connect(m, threshold.o0, binary.i)
         for n, kernel_in in enumerate((centroid_in.i[0], blobs.i, sky_limit.i)):
             _bits(m, binary.o[n], kernel_in, 0, 1)
         wiring.connect(m, segment.silhouette, centroid_in.i[1])
@@ -195,6 +204,8 @@ class Top(wiring.Component):
             kalman.r_wing.eq(cfg.r_wing), kalman.v_var.eq(cfg.v_var),
             kalman.miss_limit.eq(cfg.miss_limit),
         ]
+        if build.contrast:
+            m.d.comb += [contrast.c_l.eq(cfg.c_l), contrast.polarity.eq(cfg.polarity_l)]
 
         # --- before a frame: sky rows, the ROI cut at them, the gate ------------------------------
         head = decoder.frame
