@@ -88,6 +88,7 @@ def blocks(component, name, work_dir):
 def kernel_table(max_width=2304, max_roi=128):
     """The kernels at the widths the docs report: label → (component factory, module name)."""
     from ..rtl.centroid import Centroid
+    from ..rtl.contrast import LocalContrast
     from ..rtl.kalman import KalmanFilter
     from ..rtl.morph import Morph
     from ..rtl.recall import Recall
@@ -99,6 +100,8 @@ def kernel_table(max_width=2304, max_roi=128):
              (lambda k=k: AdaptiveThreshold(max_width=max_width, k=k), "threshold")
              for k in (7, 15, 31)}
     table.update({
+        f"local contrast s=3 d=3, max width {max_width}":
+            (lambda: LocalContrast(max_width=max_width, s=3, d=3), "contrast"),
         f"morph close, max width {max_width}":
             (lambda: Morph(operation="close", max_width=max_width), "morph"),
         "centroid, 4096x4096": (Centroid, "centroid"),

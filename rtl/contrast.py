@@ -103,9 +103,12 @@ class LocalContrast(wiring.Component):
             unsigned(8), k=self.window, max_width=self._max_width, lanes=self._lanes,
             column=self._column, column_shape=column_layout, well_formed=self._well_formed)
         wiring.connect(m, wiring.flipped(self.i), window.i)
-        # c_l·s², registered: the product stays out of the pixel path.
+        # c_l·s², registered, so it stays out of the pixel path; shifts and adds of the
+        # constant's bits, not a multiplier block (Yosys would map the product to one).
         margin = Signal(signed(bits_for(512 * s * s) + 1))
-        m.d.sync += margin.eq(self.c_l * (s * s))
+        m.d.sync += margin.eq(_tree_sum([self.c_l.shift_left(bit)
+                                         for bit in range((s * s).bit_length())
+                                         if (s * s) >> bit & 1]))
 
         # Stage 1, behind a register (timing): the centre's sum, doubled, and the pair sums.
         sums_layout = data.StructLayout({"twice": unsigned(pair_bits),

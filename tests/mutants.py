@@ -30,6 +30,7 @@ SYSTEM_GOLDEN = ("tests/test_vectors_golden.py", "tests/test_system_golden.py",
 NEAR_TIES = ("tests/test_threshold_amaranth.py", "-k", "near_ties")
 FAST_GOLDEN = ("tests/test_fast_golden.py", "tests/test_vectors_golden.py")
 BLOB_TIES = ("tests/test_blobs_amaranth.py", "-k", "tie_breaks")
+CONTRAST_TIES = ("tests/test_contrast_amaranth.py", "-k", "near_ties")
 
 MUTANTS = [
     # --- golden: Kalman rounding (issue #23: only the gateware twin caught these) -------------
@@ -74,7 +75,18 @@ MUTANTS = [
            "return slice(max(gy, 0), max(gy + gh, 0)), slice(max(gx, 0), max(gx + gw, 0))",
            "return slice(max(gy, 0), max(gy + gh + 1, 0)), slice(max(gx, 0), max(gx + gw, 0))",
            ("tests/test_golden.py",)),
+    Mutant("contrast: a bright score of exactly c_l·s² is no mark", "golden/contrast.py",
+           "out |= np.logical_and.reduce([v <= twice - margin for v in pairs])",
+           "out |= np.logical_and.reduce([v < twice - margin for v in pairs])",
+           ("tests/test_contrast_golden.py",)),
+    Mutant("contrast: 2C read as the centre plus its east neighbour", "golden/contrast.py",
+           "twice, margin = 2 * cells[0, 0], _margin(c_l, s)",
+           "twice, margin = cells[0, 0] + cells[0, d], _margin(c_l, s)",
+           ("tests/test_contrast_golden.py",)),
     # --- golden: the fast twins the system runs (docs/system.md, Speed) -------------------------
+    Mutant("fast contrast: a dark score of exactly c_l·s² is no mark", "golden/contrast.py",
+           "out |= cv2.subtract(lowest, twice, dtype=cv2.CV_32S) >= margin",
+           "out |= cv2.subtract(lowest, twice, dtype=cv2.CV_32S) > margin", FAST_GOLDEN),
     Mutant("fast threshold: a difference of exactly c is no mark", "golden/threshold.py",
            "        return excess >= c\n", "        return excess > c\n", FAST_GOLDEN),
     Mutant("fast gray: R and B weights swapped", "golden/gray.py",
@@ -183,6 +195,16 @@ MUTANTS = [
     Mutant("gateware threshold: bright compare one step off", "rtl/threshold.py",
            "terms.p.data[lane].bright.eq(255 - p + self.c)",
            "terms.p.data[lane].bright.eq(255 - p + self.c + 1)", NEAR_TIES),
+    Mutant("gateware contrast: bright limit one step high", "rtl/contrast.py",
+           "bright_limit = t.twice - margin", "bright_limit = t.twice - margin + 1",
+           CONTRAST_TIES),
+    Mutant("gateware contrast: dark compare strict", "rtl/contrast.py",
+           "dark = Cat(*(t.pairs[k] >= dark_limit for k in range(4))).all()",
+           "dark = Cat(*(t.pairs[k] > dark_limit for k in range(4))).all()", CONTRAST_TIES),
+    Mutant("gateware contrast: a pair left out of the bright test", "rtl/contrast.py",
+           "bright = Cat(*(t.pairs[k] <= bright_limit for k in range(4))).all()",
+           "bright = Cat(*(t.pairs[k] <= bright_limit for k in range(3))).all()",
+           ("tests/test_contrast_amaranth.py", "-k", "lanes1")),
     Mutant("gateware gray: R and B weights swapped", "rtl/gray.py",
            "total = WEIGHT_R * r + WEIGHT_G * g + WEIGHT_B * b",
            "total = WEIGHT_R * b + WEIGHT_G * g + WEIGHT_B * r",
