@@ -12,8 +12,8 @@ from .window import WindowGenerator, check_max_width, check_positive
 
 __all__ = ["LocalContrast", "Polarity", "C_L_MIN", "C_L_MAX"]
 
-#: Range of the runtime threshold ``c_l`` (half grey levels): the scores lie within ±510
-#: grey levels·2s², so -511 marks every pixel and 511 none.
+#: Range of the runtime threshold ``c_l`` (half grey levels): the scores B and D lie within
+#: ±510·s², so a c_l of -510 or less marks every pixel and 511 none.
 C_L_MIN, C_L_MAX = -512, 511
 
 _ROWS = ("top", "middle", "bottom")     # the cell rows, at oy = -d, 0, d
