@@ -113,8 +113,8 @@ class LocalContrast(wiring.Component):
         column_layout = data.StructLayout({**{row: unsigned(bits_for(255 * s)) for row in _ROWS},
                                            **kept})
         m.submodules.window = window = WindowGenerator(
-            unsigned(9 if self._marked else 8), k=self.window, max_width=self._max_width, lanes=self._lanes,
-            column=self._column, column_shape=column_layout, well_formed=self._well_formed)
+            unsigned(9 if self._marked else 8), k=self.window, max_width=self._max_width,
+            lanes=self._lanes, column=self._column, column_shape=column_layout, well_formed=self._well_formed)
         wiring.connect(m, wiring.flipped(self.i), window.i)
         # c_l·s², registered, so it stays out of the pixel path; shifts and adds of the
         # constant's bits, not a multiplier block (Yosys would map the product to one).
