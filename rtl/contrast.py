@@ -114,7 +114,8 @@ class LocalContrast(wiring.Component):
                                            **kept})
         m.submodules.window = window = WindowGenerator(
             unsigned(9 if self._marked else 8), k=self.window, max_width=self._max_width,
-            lanes=self._lanes, column=self._column, column_shape=column_layout, well_formed=self._well_formed)
+            lanes=self._lanes, column=self._column, column_shape=column_layout,
+            well_formed=self._well_formed)
         wiring.connect(m, wiring.flipped(self.i), window.i)
         # c_l·s², registered, so it stays out of the pixel path; shifts and adds of the
         # constant's bits, not a multiplier block (Yosys would map the product to one).
