@@ -10,6 +10,7 @@ from lanner.bitstream.boards import TARGETS
 from lanner.golden.protocol import VERSION, decode_info, info_packet, split_records
 from lanner.golden.system import Config, run
 from lanner.golden.top import Device
+from lanner.golden.threshold import Polarity
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.host.session import ConfigError, Session
 from lanner.host.transport import open_transport
@@ -64,4 +65,4 @@ def test_a_configuration_beyond_the_build_is_refused_by_the_host():
                            r"not 15$"):
             session.configure(Config())
         assert len(sent) == 1               # the INFO request, no configuration
-        session.configure(Config(k_g=5, k_r=7))
+        session.configure(Config(k_g=5, k_r=7, polarity_l=Polarity(0)))

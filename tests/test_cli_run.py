@@ -174,9 +174,6 @@ def test_run_on_a_scene_folder_adds_the_threat(tmp_path):
     assert all(r["sky_rows"] < 256 for r in results)
 
 
-@pytest.mark.xfail(strict=True, reason="since #18's harder renders the first detection comes at "
-                   "frame 13 and t_cpa has not settled within 20 % by the last frames (30 % off "
-                   "at frame 25); issue #18's t_cpa goal")
 def test_run_on_a_scene_folder_finds_the_time_to_closest_approach(tmp_path):
     # Over the last five frames the time to the encounter's closest approach (found by
     # searching its trajectories) within 20 %.
@@ -229,4 +226,6 @@ def test_run_downscale_fits_a_frame_too_large_for_the_device(tmp_path):
     assert main(["run", str(tmp_path / "small.png"), "--out", str(tmp_path / "small.jsonl")]) == 0
     assert (tmp_path / "big.jsonl").read_text() == (tmp_path / "small.jsonl").read_text()
     blob = read_results(tmp_path / "big.jsonl")[0]["blob"]
-    assert (blob["xmin"], blob["xmax"], blob["ymin"], blob["ymax"]) == (800, 807, 200, 201)
+    # The 8x2 px aircraft of the shrunk frame, and the local contrast's rows either side of it
+    # (their centre cells take a row of it, and no pair's cells reach the sky beyond it).
+    assert (blob["xmin"], blob["xmax"], blob["ymin"], blob["ymax"]) == (800, 807, 199, 202)

@@ -132,13 +132,20 @@ def test_the_last_line_counts_tracks_and_names_the_first_detection():
 
 
 def test_the_default_scene_run_explains_itself(tmp_path, capsys):
-    """The default encounter (head-on from 3 km, 2-3 px) as it is: no detection, and why."""
+    """The default encounter (head-on from 3 km, 2-3 px) as it is: found by the local contrast
+    and confirmed within the first second (issue 18 said: nothing in 60 frames), and the line
+    says where; without the local contrast nothing, and why."""
     from lanner.host.scene import write_scene
     scene = write_scene(tmp_path / "scene", frames=12)
     assert main(["run", str(scene), "--out", str(tmp_path / "r.jsonl")]) == 0
     line = capsys.readouterr().err.splitlines()[-1]
+    assert line.startswith("lanner run: 12 frames, 6 measured, 4 detected, 1 track, first "
+                           "detection at frame 8"), line
+    assert main(["run", str(scene), "--set", "polarity_l=none",
+                 "--out", str(tmp_path / "r.jsonl")]) == 0
+    line = capsys.readouterr().err.splitlines()[-1]
     assert line.startswith("lanner run: 12 frames, 0 measured, 0 detected, 0 tracks, 0 dropped; "
-                           "no detection: ")
+                           "no detection: "), line
     assert "results in" in line
 
 
