@@ -1,5 +1,5 @@
 # amaranth: UnusedElaboratable=no
-"""The top's restoring divider against Python's integer division in Amaranth's simulator: random
+"""The controller's restoring divider against Python's integer division in Amaranth's simulator: random
 widths, the extremes, a zero denominator."""
 
 import random
@@ -7,7 +7,7 @@ import random
 import pytest
 from amaranth.sim import Simulator
 
-from lanner.rtl.top import Divider
+from lanner.rtl.divider import Divider
 from lanner.sim.testbench.divider import WIDTHS, divisions, quotient
 
 

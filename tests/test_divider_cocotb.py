@@ -1,9 +1,9 @@
-"""The top's restoring divider in Verilator through cocotb against Python's integer division:
+"""The controller's restoring divider in Verilator through cocotb against Python's integer division:
 random widths, the extremes, a zero denominator, divisions chained as the controller chains them."""
 
 import pytest
 
-from lanner.rtl.top import Divider
+from lanner.rtl.divider import Divider
 from lanner.sim import runner
 from lanner.sim.testbench.divider import WIDTHS
 

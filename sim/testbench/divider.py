@@ -1,4 +1,5 @@
-"""cocotb testbench of the top's restoring divider against Python's integer division.
+"""cocotb testbench of the controller's restoring divider (:mod:`lanner.rtl.divider`) against
+Python's integer division.
 
 Configuration: ``numerator_bits``, ``denominator_bits``, ``seeds``, ``count`` (divisions per
 seed), ``flip`` (a division whose quotient to expect off by one, for the must-fail test).
