@@ -1,5 +1,5 @@
-"""N-of-M track confirmation, the twin of a few registers of the gateware top's controller
-(``history`` and ``confirmed`` in :mod:`lanner.rtl.top`).
+"""N-of-M track confirmation, the twin of :class:`lanner.rtl.confirm.Confirmation` (a part of
+the gateware's per-frame controller, :mod:`lanner.rtl.system`).
 
 A track is confirmed once ``n`` of the last ``m`` frames (this one included) had a measurement,
 and stays confirmed until the filter loses it. A frame is a detection when it has a measurement

@@ -4,7 +4,7 @@ result record reports (``docs/protocol.md``).
 Each table lists its fields in wire order with their wire type, their valid range where it
 matters and their meaning. Everything else is made from them: the struct formats of
 :mod:`lanner.golden.protocol`, the gateware's layouts (:mod:`lanner.rtl.protocol`,
-:mod:`lanner.rtl.top`), the checks of the golden device, the gateware decoder and the host
+:mod:`lanner.rtl.system`), the checks of the golden device, the gateware decoder and the host
 (:func:`check`), and the tables of ``docs/protocol.md`` (:func:`markdown`).
 """
 

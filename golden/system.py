@@ -4,7 +4,8 @@ For every frame: global adaptive threshold → gate (sky rows while acquiring, t
 tracking) → gated centroid and blob table → ROI capture (the window was fixed before the frame)
 → ROI segmentation with recall → measurement → integer Kalman step → confirmation → the next
 frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the gateware top
-(:mod:`lanner.rtl.top`) produces the same records, byte for byte.
+(:mod:`lanner.rtl.top`) produces the same records, byte for byte, its per-frame controller
+:class:`lanner.rtl.system.System` being this class's twin.
 
 Choices this model fixes (``docs/system.md``):
 
