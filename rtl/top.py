@@ -1,9 +1,9 @@
 """The device on its byte streams, the twin of :mod:`lanner.golden.top`.
 
 Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of
-``docs/system.md`` (global threshold, then the local contrast on builds with it; gated centroid, blob candidate and sky limit; one ROI
-capture of gray and marks; ROI segmentation with recall, through the same threshold and centroid
-once the frame is through them) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
+``docs/system.md`` (global threshold, then the local contrast on builds with it; gated centroid,
+blob candidate and sky limit; one ROI capture of gray and marks; ROI segmentation with recall,
+through the same threshold and centroid once the frame is through them) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
 equal byte for byte to :class:`lanner.golden.top.Device`'s.
 
 The per-frame controller, :class:`~lanner.rtl.system.System` (the twin of
