@@ -73,8 +73,9 @@ def _pairs(cell, d, add=operator.add):
 
 
 def _sum_depth(s):
-    """The narrowest OpenCV depth that holds every pair sum, ``510·s²`` at most."""
-    return cv2.CV_16U if 510 * s * s <= 0xFFFF else cv2.CV_32S
+    """The narrowest OpenCV depth that holds every pair sum plus the margin's size, ``510·s² +
+    511·s²`` at most."""
+    return cv2.CV_16U if 1021 * s * s <= 0xFFFF else cv2.CV_32S
 
 
 def _margin(c_l, s):
@@ -165,11 +166,14 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
        image), so the box sum at padded position ``(y + d + oy, x + d + ox)`` for
        ``|oy|, |ox| <= d`` sums exactly the pixels of the cell at ``(oy, ox)`` in the replicated
        window of :func:`contrast`.
-    2. The pair sums and ``2C`` (``cv2.add``, saturating) are at most ``510·s²``, which the
-       depth holds (:func:`_sum_depth`): nothing saturates. ``cv2.max`` and ``cv2.min`` are
-       exact, and ``cv2.subtract`` into int32 gives the signed scores exactly.
+    2. The pair sums and ``2C`` (``cv2.add``, saturating) are at most ``510·s²``, and with the
+       margin's size ``|c_l·s²| <= 511·s²`` added at most ``1021·s²``, which the depth holds
+       (:func:`_sum_depth`): nothing saturates. ``cv2.max`` and ``cv2.min`` are exact.
     3. ``V_k <= 2C − c_l·s²`` for every k is ``max_k V_k <= 2C − c_l·s²``, i.e.
-       ``B >= c_l·s²``; the dark test likewise with ``min_k V_k``.
+       ``B >= c_l·s²``; the dark test likewise with ``min_k V_k``. Each is compared with the
+       margin's size added to the side it belongs to (``max_k V_k + c_l·s² <= 2C`` for
+       ``c_l >= 0``, ``max_k V_k <= 2C + |c_l|·s²`` below), so that no value is negative and
+       the comparisons stay in the sums' own unsigned depth.
 
     Parameters and result as :func:`contrast`.
     """
@@ -186,11 +190,15 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
     centre = box[d:d + rows, d:d + cols]
     twice = cv2.add(centre, centre)
     margin = _margin(c_l, s)
+
+    def at_most(low, high):
+        """``low + margin <= high``, the margin's size added to the side that keeps both >= 0
+        (NumPy: OpenCV takes a small array beside a number for a scalar)."""
+        return low + margin <= high if margin >= 0 else low <= high + -margin
+
     out = np.zeros(image.shape, dtype=bool)
     if polarity & Polarity.BRIGHT:
-        highest = functools.reduce(cv2.max, pairs)
-        out |= cv2.subtract(twice, highest, dtype=cv2.CV_32S) >= margin
+        out |= at_most(functools.reduce(cv2.max, pairs), twice)
     if polarity & Polarity.DARK:
-        lowest = functools.reduce(cv2.min, pairs)
-        out |= cv2.subtract(lowest, twice, dtype=cv2.CV_32S) >= margin
+        out |= at_most(twice, functools.reduce(cv2.min, pairs))
     return out
