@@ -1,15 +1,88 @@
-"""Stream drivers for Amaranth's simulator, with random valid and ready gaps.
+"""Stream drivers for Amaranth's simulator, with random valid and ready gaps, and the one
+simulator set-up every Amaranth test uses.
 
-The same beats and the same checker (:mod:`lanner.sim.frames`) as the cocotb drivers, for fast
-in-process tests of a kernel.
+The same beats, the same checker and the same gap table (:mod:`lanner.sim.frames`) as the cocotb
+drivers, for fast in-process tests of a kernel. A kernel with one input and one output stream
+needs only :func:`check_stream_kernel` (beats) or :func:`run_record_kernel` (a record per frame);
+several streams, :func:`simulate_ports`; anything else, :func:`run_simulation` with testbenches
+of its own and :func:`waveform_on_failure`.
 """
 
 from amaranth.hdl import Value
+from amaranth.sim import Simulator
 
 from .frames import pack, unpack
 
-__all__ = ["send", "receive", "simulate_ports", "run_stream_kernel", "run_record_kernel",
-           "check_stream_kernel"]
+__all__ = ["run_simulation", "waveform_on_failure", "send", "receive", "simulate_ports",
+           "run_stream_kernel", "run_record_kernel", "check_stream_kernel"]
+
+
+def run_simulation(dut, *testbenches, background=(), clocks=None, vcd=None):
+    """Simulate ``dut`` until every one of ``testbenches`` has returned.
+
+    Parameters
+    ----------
+    dut : Elaboratable
+        The design (a ``Module()`` for expressions alone, with ``clocks={}``).
+    *testbenches : async functions of ``ctx``
+        Added with :meth:`~amaranth.sim.Simulator.add_testbench`, after ``background``; the run
+        ends when they have all returned.
+    background : iterable of async functions of ``ctx``
+        Testbenches that do not hold the run open (sources, typically); added first, in order.
+    clocks : dict, optional
+        Domain name to clock period in seconds; by default ``sync`` at 100 MHz.
+    vcd : path, optional
+        Where to write a waveform of the whole run (see :func:`waveform_on_failure`).
+
+    Examples
+    --------
+    A kernel's input and output under the gaps of its seed (``gap_in, gap_out = seed_gaps(seed)``)::
+
+        async def source(ctx):
+            await send(ctx, dut.i, LAYOUT, beats, random.Random(seed), gap_in)
+        async def sink(ctx):
+            got.extend(await receive(ctx, dut.o, LAYOUT, count, random.Random(seed + 1), gap_out))
+        run_simulation(dut, sink, background=[source], vcd=vcd)
+    """
+    sim = Simulator(dut)
+    for domain, period in ({"sync": 1e-8} if clocks is None else clocks).items():
+        sim.add_clock(period, domain=domain)
+    for testbench in background:
+        sim.add_testbench(testbench, background=True)
+    for testbench in testbenches:
+        sim.add_testbench(testbench)
+    if vcd is None:
+        sim.run()
+    else:
+        with sim.write_vcd(str(vcd)):
+            sim.run()
+
+
+def waveform_on_failure(run, vcd, check=None):
+    """``check(run(None))``; when that fails, ``run(vcd)`` once more to write a waveform.
+
+    ``run(vcd)`` simulates, with a waveform at ``vcd`` when it is a path, and returns what it
+    got; ``check`` (optional) raises an :class:`AssertionError` (e.g. a
+    :class:`~lanner.sim.frames.FrameMismatch`) on it. On a failure of either, the same run is
+    repeated with the waveform and the failure is raised again, of the same type, its message
+    ending ``(waveform: <vcd>)``. With ``vcd=None`` a failure is raised as it is. Returns what
+    ``check`` returns, or what ``run`` got. ``run`` must start afresh each time (new random
+    generators, new result lists)::
+
+        waveform_on_failure(lambda vcd: simulate(beats, seed, vcd), tmp_path / "kernel.vcd",
+                            check=lambda got: check_beats(expected, got))
+    """
+    try:
+        got = run(None)
+        return got if check is None else check(got)
+    except AssertionError as failure:
+        if vcd is None:
+            raise
+        try:
+            run(vcd)
+        except AssertionError:
+            pass
+        raise type(failure)(f"{failure} (waveform: {vcd})") from None
 
 
 async def send(ctx, stream, layout, beats, rng, gap=0.0, domain="sync"):
@@ -71,8 +144,6 @@ def run_stream_kernel(make_dut, beats, *, in_layout, out_layout, count, seed, ga
     """
     import random
 
-    from amaranth.sim import Simulator
-
     dut = make_dut()
     received = []
 
@@ -85,15 +156,7 @@ def run_stream_kernel(make_dut, beats, *, in_layout, out_layout, count, seed, ga
         received.extend(await receive(ctx, dut.o, out_layout, count, random.Random(seed + 1000),
                                       gaps[1], idle_limit))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(source, background=True)
-    sim.add_testbench(sink)
-    if vcd is None:
-        sim.run()
-    else:
-        with sim.write_vcd(str(vcd)):
-            sim.run()
+    run_simulation(dut, sink, background=[source], vcd=vcd)
     return received
 
 
@@ -104,8 +167,6 @@ def run_record_kernel(make_dut, frames, *, lanes=1, in_layout, out_layout, seed,
     ``setup(ctx, dut, n)`` drives the runtime inputs for frame ``n`` before it is sent.
     """
     import random
-
-    from amaranth.sim import Simulator
 
     from .frames import frame_beats
 
@@ -123,11 +184,7 @@ def run_record_kernel(make_dut, frames, *, lanes=1, in_layout, out_layout, seed,
         records.extend(await receive(ctx, dut.o, out_layout, len(frames), random.Random(seed + 1000),
                                      gaps[1], idle_limit))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(source, background=True)
-    sim.add_testbench(sink)
-    sim.run()
+    run_simulation(dut, sink, background=[source])
     return records
 
 
@@ -137,16 +194,13 @@ def check_stream_kernel(make_dut, frames, expected, *, vcd, lanes=1, **kwargs):
     On a mismatch the same run is repeated with a waveform written to ``vcd``, and the
     :class:`~lanner.sim.frames.FrameMismatch` names its location and the waveform.
     """
-    from .frames import FrameMismatch, check_beats, frame_beats
+    from .frames import check_beats, frame_beats
 
     beats = [b for f in frames for b in frame_beats(f, lanes)]
     count = sum(len(frame_beats(e, lanes)) for e in expected)
-    received = run_stream_kernel(make_dut, beats, count=count, **kwargs)
-    try:
-        check_beats(expected, received, lanes)
-    except FrameMismatch as mismatch:
-        run_stream_kernel(make_dut, beats, count=count, vcd=vcd, **kwargs)
-        raise FrameMismatch(f"{mismatch} (waveform: {vcd})") from None
+    waveform_on_failure(lambda path: run_stream_kernel(make_dut, beats, count=count, vcd=path,
+                                                       **kwargs),
+                        vcd, check=lambda received: check_beats(expected, received, lanes))
 
 
 def simulate_ports(dut, inputs, outputs, *, seed=0, gaps=(0.0, 0.0), setup=None,
@@ -157,8 +211,6 @@ def simulate_ports(dut, inputs, outputs, *, seed=0, gaps=(0.0, 0.0), setup=None,
     ``(layout, count)``; each port has its own random gaps. Returns ``{name: beats}``.
     """
     import random
-
-    from amaranth.sim import Simulator
 
     received = {name: [] for name in outputs}
 
@@ -175,15 +227,9 @@ def simulate_ports(dut, inputs, outputs, *, seed=0, gaps=(0.0, 0.0), setup=None,
                                                 random.Random(seed * 37 + n), gaps[1], idle_limit))
         return run
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    for n, (name, (layout, beats)) in enumerate(inputs.items()):
-        sim.add_testbench(source(n, name, layout, beats), background=True)
-    for n, (name, (layout, count)) in enumerate(outputs.items()):
-        sim.add_testbench(sink(n, name, layout, count))
-    if vcd is None:
-        sim.run()
-    else:
-        with sim.write_vcd(str(vcd)):
-            sim.run()
+    run_simulation(dut, *(sink(n, name, layout, count)
+                          for n, (name, (layout, count)) in enumerate(outputs.items())),
+                   background=[source(n, name, layout, beats)
+                               for n, (name, (layout, beats)) in enumerate(inputs.items())],
+                   vcd=vcd)
     return received

@@ -1,4 +1,5 @@
-"""Frames as beat sequences, payload packing, and the bit-exact frame checker.
+"""Frames as beat sequences, payload packing, the bit-exact frame checker, and the table of
+random gaps (backpressure) the tests draw from.
 
 Shared by every testbench, whichever simulator runs it: a beat is a dict
 ``{"data": [lane values], "sof": 0/1, "eol": 0/1, "eof": 0/1}``.
@@ -8,7 +9,23 @@ import numpy as np
 from amaranth.hdl import Shape
 from amaranth.lib import data
 
-__all__ = ["FrameMismatch", "frame_beats", "pack", "unpack", "check_beats", "check_records"]
+__all__ = ["GAPS", "seed_gaps", "FrameMismatch", "frame_beats", "pack", "unpack", "check_beats",
+           "check_records"]
+
+# (input gap, output gap): the probability that a source idles a cycle before each beat, and that
+# a sink refuses each cycle. Seeds cycle through the rows (:func:`seed_gaps`).
+GAPS = (
+    (0.3, 0.3),     # balanced: both sides stall now and then
+    (0.6, 0.1),     # starved: the input idles more often than not, the output rarely refuses
+    (0.1, 0.6),     # throttled: the output refuses more often than not, the input rarely idles
+    (0.0, 0.0),     # full rate: no gap on either side (only with ``full_rate``)
+)
+
+
+def seed_gaps(seed, *, full_rate=False):
+    """The (input, output) gaps of ``seed``: ``GAPS[seed % 3]``, the three backpressure rows; with
+    ``full_rate``, ``GAPS[seed % 4]``, so that every fourth seed runs without gaps."""
+    return GAPS[seed % (len(GAPS) if full_rate else len(GAPS) - 1)]
 
 
 class FrameMismatch(AssertionError):

@@ -33,7 +33,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from unittest import mock
 
-from amaranth.sim import Simulator
+from amaranth.hdl import Fragment
+
+from .amaranth_stream import run_simulation, waveform_on_failure
 
 with warnings.catch_warnings():
     # LUNA builds on Amaranth's deprecated Record; that is its business, not the user's.
@@ -719,30 +721,15 @@ def simulate(design, bus, scenario, *, reset_scale=RESET_SCALE, seed=0, gap=0.05
     def run(vcd):
         with warnings.catch_warnings(), _reset_timers(reset_scale):
             warnings.simplefilter("ignore", DeprecationWarning)     # LUNA's Record
-            sim = Simulator(design)
-        sim.add_clock(1 / CLOCK_HZ, domain="usb")
-        sim.add_clock(1 / CLOCK_HZ, domain="sync")
+            elaborated = Fragment.get(design, None)
         outcome = []
 
         async def testbench(ctx):
             host = UtmiHost(ctx, bus, seed=seed, gap=gap, reset_scale=reset_scale)
             outcome.append(await scenario(host))
 
-        sim.add_testbench(testbench)
-        if vcd is None:
-            sim.run()
-        else:
-            with sim.write_vcd(str(vcd)):
-                sim.run()
+        run_simulation(elaborated, testbench, clocks={"usb": 1 / CLOCK_HZ, "sync": 1 / CLOCK_HZ},
+                       vcd=vcd)
         return outcome[0]
 
-    try:
-        return run(None)
-    except AssertionError as failure:
-        if waveform is None:
-            raise
-        try:
-            run(waveform)
-        except AssertionError:
-            pass
-        raise type(failure)(f"{failure} (waveform: {waveform})") from None
+    return waveform_on_failure(run, waveform)

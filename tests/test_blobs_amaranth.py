@@ -13,10 +13,9 @@ from lanner.rtl.blobs import Blobs, SkyLimit
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import run_record_kernel
-from lanner.sim.frames import check_records, pack
+from lanner.sim.frames import check_records, pack, seed_gaps
 from blob_cases import TIE_BREAKS, tie_break_frame
 
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)]
 EMPTY = dict.fromkeys(golden.Moments._fields, 0)
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # a case runs that build too, bit-exact on the same well-formed frames.
@@ -40,8 +39,8 @@ def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=Fa
         lambda: Blobs(max_width=max_width, max_height=max_height, queue=4,
                       well_formed=well_formed),
         [f.astype(int) for f in frames], in_layout=pixel_layout(1),
-        out_layout=moments_layout(max_width, max_height), seed=seed, gaps=GAPS[seed % 4],
-        setup=setup, idle_limit=20_000)
+        out_layout=moments_layout(max_width, max_height), seed=seed,
+        gaps=seed_gaps(seed, full_rate=True), setup=setup, idle_limit=20_000)
 
 
 def shapes():
@@ -146,6 +145,6 @@ def test_sky_limit(seed, well_formed):
     records = run_record_kernel(
         lambda: SkyLimit(max_width=64, max_height=64, well_formed=well_formed),
         [f.astype(int) for f in frames],
-        in_layout=pixel_layout(1), out_layout=unsigned(7), seed=seed, gaps=GAPS[seed % 4],
-        setup=setup)
+        in_layout=pixel_layout(1), out_layout=unsigned(7), seed=seed,
+        gaps=seed_gaps(seed, full_rate=True), setup=setup)
     assert records == [sky_limit(f, d) if d else f.shape[0] for f, d in zip(frames, densities)]

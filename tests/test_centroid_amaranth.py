@@ -8,9 +8,8 @@ from lanner import golden
 from lanner.rtl.centroid import Centroid, gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import run_record_kernel
-from lanner.sim.frames import FrameMismatch, check_records, pack
+from lanner.sim.frames import FrameMismatch, check_records, pack, seed_gaps
 
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # each case runs that build too, bit-exact on the same well-formed frames.
 CHECKS = [(1, False), (2, False), (3, False), (1, True)]
@@ -26,7 +25,7 @@ def run(frames, gates, *, lanes=1, seed=1, max_width=64, max_height=64, well_for
         lambda: Centroid(max_width=max_width, max_height=max_height, lanes=lanes,
                          well_formed=well_formed),
         [f.astype(int) for f in frames], lanes=lanes, in_layout=pixel_layout(1, lanes),
-        out_layout=moments_layout(max_width, max_height), seed=seed, gaps=GAPS[seed % 3],
+        out_layout=moments_layout(max_width, max_height), seed=seed, gaps=seed_gaps(seed),
         setup=setup, idle_limit=max(2000, 4 * max_width))
 
 

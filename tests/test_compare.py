@@ -2,9 +2,8 @@
 
 import pytest
 from amaranth.hdl import Module, Signal, signed, unsigned
-from amaranth.sim import Simulator
-
 from lanner.rtl.compare import at_least, at_most, greater_than, less_than
+from lanner.sim.amaranth_stream import run_simulation
 
 
 @pytest.mark.parametrize("shape", [unsigned(5), signed(5), unsigned(1), signed(2)])
@@ -25,9 +24,7 @@ def test_compare_with_constants_matches_the_operators(shape):
                 if ctx.get(expression) != op(v, n):
                     wrong.append((v, n))
 
-    sim = Simulator(Module())       # expressions only: no design of their own
-    sim.add_testbench(bench)
-    sim.run()
+    run_simulation(Module(), bench, clocks={})      # expressions only: no design of their own
     assert wrong == []
 
 

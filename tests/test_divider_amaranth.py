@@ -5,9 +5,8 @@ widths, the extremes, a zero denominator."""
 import random
 
 import pytest
-from amaranth.sim import Simulator
-
 from lanner.rtl.top import Divider
+from lanner.sim.amaranth_stream import run_simulation
 from lanner.sim.testbench.divider import WIDTHS, divisions, quotient
 
 
@@ -28,10 +27,7 @@ def test_divider_amaranth(numerator_bits, denominator_bits):
             await ctx.tick().until(~dut.busy)
             got.append(ctx.get(dut.quotient))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(bench)
-    sim.run()
+    run_simulation(dut, bench)
     for n, ((num, den), have) in enumerate(zip(pairs, got)):
         want = quotient(num, den, numerator_bits)
         assert have == want, f"division {n} ({num} / {den}): expected {want}, got {have}"

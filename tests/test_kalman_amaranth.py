@@ -5,11 +5,10 @@ import random
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from lanner.golden.kalman import Kalman, Params, Prediction
 from lanner.rtl.kalman import KalmanFilter, measurement_layout, prediction_layout
-from lanner.sim.amaranth_stream import receive, send
+from lanner.sim.amaranth_stream import receive, run_simulation, send
 from lanner.sim.frames import check_records
 from kalman_tracks import random_steps, saturating_steps, scenario_tracks
 from vectors import kalman_vectors
@@ -30,11 +29,7 @@ def simulate(steps, params, seed=1, gaps=(0.3, 0.3)):
         out.extend(await receive(ctx, dut.pred, prediction_layout, len(steps),
                                  random.Random(seed + 1), gaps[1], idle_limit=2000))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(source, background=True)
-    sim.add_testbench(sink)
-    sim.run()
+    run_simulation(dut, sink, background=[source])
     return out
 
 

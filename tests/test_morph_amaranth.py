@@ -8,9 +8,8 @@ from lanner import golden
 from lanner.rtl.morph import OPERATIONS, Morph
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import check_stream_kernel
-from lanner.sim.frames import FrameMismatch
+from lanner.sim.frames import FrameMismatch, seed_gaps
 
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # each case runs that build too, bit-exact on the same well-formed frames.
 CHECKS = [(1, False), (2, False), (3, False), (1, True)]
@@ -21,7 +20,7 @@ def run(operation, frames, expected, seed, lanes, tmp_path, well_formed=False):
         lambda: Morph(operation=operation, max_width=64, lanes=lanes, well_formed=well_formed),
         frames, expected,
         lanes=lanes, in_layout=pixel_layout(1, lanes), out_layout=pixel_layout(1, lanes),
-        seed=seed, gaps=GAPS[seed % 3], vcd=tmp_path / "morph.vcd", idle_limit=2000)
+        seed=seed, gaps=seed_gaps(seed), vcd=tmp_path / "morph.vcd", idle_limit=2000)
 
 
 @pytest.mark.parametrize("seed, well_formed", CHECKS)

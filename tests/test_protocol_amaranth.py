@@ -7,7 +7,6 @@ import random
 import numpy as np
 import pytest
 from amaranth.hdl import Value
-from amaranth.sim import Simulator
 
 from lanner.golden.build import config_values
 from lanner.golden.gray import gray
@@ -17,8 +16,8 @@ from lanner.golden.protocol import (CONFIG, RESULT, PacketType, RecordType, conf
 from lanner.rtl.protocol import (EventKind, PacketDecoder, RecordEncoder, RecordKind,
                                  config_layout, event_layout)
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.amaranth_stream import receive, send
-from lanner.sim.frames import unpack
+from lanner.sim.amaranth_stream import receive, run_simulation, send, waveform_on_failure
+from lanner.sim.frames import seed_gaps, unpack
 from lanner.sim.testbench.protocol import (as_records, check_decoded, decoder_build, encoded,
                                            golden_records, pixel_frames)
 from packet_streams import CONFIGS, packet_stream
@@ -50,16 +49,9 @@ def decode(data, seed, gaps=(0.3, 0.3), vcd=None):
                     found.append((payload, side))
         return run
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(source, background=True)
-    sim.add_testbench(sink(dut.events, dut.config.as_value(), events, random.Random(seed + 1)))
-    sim.add_testbench(sink(dut.pixels, dut.config.as_value(), beats, random.Random(seed + 2)))
-    if vcd is None:
-        sim.run()
-    else:
-        with sim.write_vcd(str(vcd)):
-            sim.run()
+    run_simulation(dut, sink(dut.events, dut.config.as_value(), events, random.Random(seed + 1)),
+                   sink(dut.pixels, dut.config.as_value(), beats, random.Random(seed + 2)),
+                   background=[source], vcd=vcd)
     return ([(unpack(event_layout, e), c) for e, c in events],
             pixel_frames([unpack(pixel_layout(8), payload) for payload, _ in beats]))
 
@@ -67,13 +59,12 @@ def decode(data, seed, gaps=(0.3, 0.3), vcd=None):
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_decoder_follows_the_golden_device(seed, tmp_path):
     data, sent = packet_stream(seed, count=20, max_width=MAX_SIDE)
-    events, frames = decode(data, seed, gaps=[(0.3, 0.3), (0.6, 0.1), (0.1, 0.6), (0.0, 0.0)][seed % 4])
     gray_sent = {seq: (gray(f) if f.ndim == 3 else f).tolist() for seq, f in sent.items()}
-    try:
-        check_decoded(golden_records(data, BUILD), [e for e, _ in events], frames, gray_sent)
-    except AssertionError as mismatch:
-        decode(data, seed, vcd=tmp_path / "decoder.vcd")
-        raise AssertionError(f"{mismatch} (waveform: {tmp_path / 'decoder.vcd'})") from None
+    expected = golden_records(data, BUILD)
+    waveform_on_failure(
+        lambda vcd: decode(data, seed, seed_gaps(seed, full_rate=True), vcd),
+        tmp_path / "decoder.vcd",
+        check=lambda got: check_decoded(expected, [e for e, _ in got[0]], got[1], gray_sent))
 
 
 def test_decoder_shows_each_configuration_field():
@@ -129,11 +120,7 @@ def encode(requests, seed, gap=0.3):
         out.extend(await receive(ctx, dut.o, 8, 10 ** 9, random.Random(seed + 1), gap,
                                  idle_limit=200))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(source, background=True)
-    sim.add_testbench(sink)
-    sim.run()
+    run_simulation(dut, sink, background=[source])
     return bytes(out)
 
 

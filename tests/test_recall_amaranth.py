@@ -5,17 +5,16 @@ import random
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from lanner import golden
 from lanner.rtl.recall import Recall, status_layout
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.amaranth_stream import receive, send
-from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats
+from lanner.sim.amaranth_stream import receive, run_simulation, send
+from lanner.sim.frames import (FrameMismatch, check_beats, check_records, frame_beats,
+                               seed_gaps)
 from lanner.sim.testbench.recall import random_cases
 from recall_cases import ADVERSARIAL, serpentine
 
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # each case runs that build too, bit-exact on the same well-formed frames.
 CHECKS = [(1, False), (2, False), (3, False), (1, True)]
@@ -26,7 +25,7 @@ def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(3
              well_formed=False):
     """Run (marker, mask) pairs through the kernel; return output beats and status records."""
     dut = Recall(max_width=size[1], max_height=size[0], well_formed=well_formed)
-    gap_in, gap_out = GAPS[seed % 3]
+    gap_in, gap_out = seed_gaps(seed)
     beats, statuses = [], []
     total = sum(mask.size for _, mask in cases)
 
@@ -46,13 +45,7 @@ def simulate(cases, *, seed=1, max_passes=golden.recall.__defaults__[0], size=(3
         statuses.extend(await receive(ctx, dut.status, status_layout, len(cases),
                                       random.Random(seed + 9), gap_out, idle_limit=200_000))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(feeder(dut.marker, 0, 1), background=True)
-    sim.add_testbench(feeder(dut.mask, 1, 2), background=True)
-    sim.add_testbench(status)
-    sim.add_testbench(sink)
-    sim.run()
+    run_simulation(dut, status, sink, background=[feeder(dut.marker, 0, 1), feeder(dut.mask, 1, 2)])
     return beats, statuses
 
 

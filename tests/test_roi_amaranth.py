@@ -5,15 +5,14 @@ import random
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from lanner.golden.roi import capture, clamp_window
 from lanner.rtl.roi import RoiCapture, window_layout
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.amaranth_stream import receive, send
-from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats, pack
+from lanner.sim.amaranth_stream import receive, run_simulation, send
+from lanner.sim.frames import (FrameMismatch, check_beats, check_records, frame_beats, pack,
+                               seed_gaps)
 
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # each case runs that build too, bit-exact on the same well-formed frames.
 CHECKS = [(1, False), (2, False), (3, False), (1, True)]
@@ -23,7 +22,7 @@ def simulate(frames, windows, *, bits=8, max_roi=16, seed=1, max_size=64, well_f
     dut = RoiCapture(bits=bits, max_roi=max_roi, max_width=max_size, max_height=max_size,
                      well_formed=well_formed)
     layout = window_layout(max_size, max_size)
-    gap_in, gap_out = GAPS[seed % 3]
+    gap_in, gap_out = seed_gaps(seed)
     expected = [capture(f, w, max_roi) for f, w in zip(frames, windows)]
     beats, records = [], []
 
@@ -42,12 +41,7 @@ def simulate(frames, windows, *, bits=8, max_roi=16, seed=1, max_size=64, well_f
         records.extend(await receive(ctx, dut.captured, layout, len(frames),
                                      random.Random(seed + 2), gap_out, idle_limit=5000))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(source, background=True)
-    sim.add_testbench(record_sink)
-    sim.add_testbench(roi_sink)
-    sim.run()
+    run_simulation(dut, record_sink, roi_sink, background=[source])
     return beats, records, expected
 
 

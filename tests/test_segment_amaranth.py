@@ -13,10 +13,9 @@ from lanner.rtl.recall import status_layout
 from lanner.rtl.segment import RoiSegment
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import simulate_ports
-from lanner.sim.frames import check_beats, check_records, frame_beats
+from lanner.sim.frames import check_beats, check_records, frame_beats, seed_gaps
 
 MAX_ROI = 48
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 
 
 def real_rois():
@@ -64,7 +63,7 @@ def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=
 
     got = simulate_ports(
         dut, inputs={**first, "marker": (pixel_layout(1), markers)}, outputs=outputs,
-        seed=seed, gaps=GAPS[seed % 3], setup=setup, idle_limit=50_000)
+        seed=seed, gaps=seed_gaps(seed), setup=setup, idle_limit=50_000)
     results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
     check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results],
                   got["status"])

@@ -7,11 +7,10 @@ well-formed streams shows them as the checking one does."""
 import random
 
 import pytest
-from amaranth.sim import Simulator
 
 from lanner.rtl.frame import FramePosition
 from lanner.rtl.stream import FrameMerge, Register, pixel_layout
-from lanner.sim.amaranth_stream import receive, run_stream_kernel, send
+from lanner.sim.amaranth_stream import receive, run_simulation, run_stream_kernel, send
 from lanner.sim.frames import frame_beats
 
 LAYOUT = pixel_layout(8)
@@ -55,10 +54,7 @@ def test_register_takes_a_beat_per_cycle():
             moved += taken
         cycles.append(moved)
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(bench)
-    sim.run()
+    run_simulation(dut, bench)
     assert cycles[0] >= 98
 
 
@@ -86,12 +82,7 @@ def test_frame_merge_passes_whole_frames(seed):
         total = sum(len(f) for frames in streams for f in frames)
         got.extend(await receive(ctx, dut.o, LAYOUT, total, random.Random(seed), 0.3))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    for n in range(3):
-        sim.add_testbench(source(n), background=True)
-    sim.add_testbench(sink)
-    sim.run()
+    run_simulation(dut, sink, background=[source(n) for n in range(3)])
     # Cut the output at each eof: every piece is one whole input frame, each stream in order.
     pieces, piece = [], []
     for beat in got:
@@ -134,10 +125,7 @@ def test_a_well_formed_position_counts_as_the_checked_one():
                 shown.append(tuple(ctx.get(getattr(dut, name)) for name in names))
                 await ctx.tick()
 
-        sim = Simulator(dut)
-        sim.add_clock(1e-8)
-        sim.add_testbench(bench)
-        sim.run()
+        run_simulation(dut, bench)
     assert seen[True] == seen[False]
     assert all(beat[4] and not beat[6] for beat in seen[True])
     assert sum(beat[5] for beat in seen[True]) == len(frames)

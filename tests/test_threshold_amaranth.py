@@ -6,17 +6,15 @@ import random
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from lanner.golden import Polarity, adaptive_threshold
 from lanner.rtl.stream import pixel_layout
 from lanner.rtl.threshold import AdaptiveThreshold, SharedThreshold
-from lanner.sim.amaranth_stream import check_stream_kernel, receive, send
-from lanner.sim.frames import FrameMismatch, check_beats, frame_beats
+from lanner.sim.amaranth_stream import check_stream_kernel, receive, run_simulation, send
+from lanner.sim.frames import FrameMismatch, check_beats, frame_beats, seed_gaps
 from threshold_cases import near_tie_frames
 
 SEEDS = [1, 2, 3]
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # each case runs that build too, bit-exact on the same well-formed frames.
 CHECKS = [(1, False), (2, False), (3, False), (1, True)]
@@ -48,7 +46,7 @@ def run(frames, k, c, polarity, seed, lanes, tmp_path, expected=None, max_width=
         lambda: AdaptiveThreshold(max_width=max_width, k=k, lanes=lanes, well_formed=well_formed),
         frames, expected,
         lanes=lanes, in_layout=pixel_layout(8, lanes), out_layout=pixel_layout(1, lanes),
-        seed=seed, gaps=GAPS[seed % 3], setup=setup, vcd=tmp_path / "threshold.vcd",
+        seed=seed, gaps=seed_gaps(seed), setup=setup, vcd=tmp_path / "threshold.vcd",
         idle_limit=4000)
 
 
@@ -138,13 +136,8 @@ def run_shared(streams, seed, vcd, well_formed=False):
                                         random.Random(seed + 10 + n), 0.3, idle_limit=4000))
         return run
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    for n, stream in enumerate(streams):
-        sim.add_testbench(source(n, *stream), background=True)
-        sim.add_testbench(sink(n, stream[0]))
-    with sim.write_vcd(str(vcd)):
-        sim.run()
+    run_simulation(dut, *(sink(n, stream[0]) for n, stream in enumerate(streams)),
+                   background=[source(n, *stream) for n, stream in enumerate(streams)], vcd=vcd)
     return got
 
 

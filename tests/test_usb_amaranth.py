@@ -6,14 +6,13 @@ import random
 
 import numpy as np
 import pytest
-from amaranth.sim import Simulator
 
 from lanner.golden.build import Build
 from lanner.golden.protocol import frame_packet, info_packet, reset_packet
 from lanner.golden.top import Device
 from lanner.rtl.top import Top
 from lanner.rtl.usb import UsbBridge
-from lanner.sim.amaranth_stream import receive, send
+from lanner.sim.amaranth_stream import receive, run_simulation, send
 
 BUILD = Build(max_width=16, max_height=8, max_roi=8, max_window=3)
 
@@ -30,12 +29,8 @@ def stream_bytes(seed):
 
 def simulate(dut, usb_mhz, sync_mhz, host_out, host_in):
     """Run the bridge with its two clocks until ``host_in`` is done."""
-    sim = Simulator(dut)
-    sim.add_clock(1e-6 / usb_mhz, domain="usb")
-    sim.add_clock(1e-6 / sync_mhz, domain="sync")
-    sim.add_testbench(host_out, background=True)
-    sim.add_testbench(host_in)
-    sim.run()
+    run_simulation(dut, host_in, background=[host_out],
+                   clocks={"usb": 1e-6 / usb_mhz, "sync": 1e-6 / sync_mhz})
 
 
 @pytest.mark.parametrize("seed, usb_mhz, sync_mhz", [(1, 60, 47), (2, 60, 75)])

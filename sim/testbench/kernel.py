@@ -11,10 +11,7 @@ from cocotb.triggers import ClockCycles, FallingEdge
 
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.cocotb_stream import StreamSink, StreamSource, config, reset, start_clock
-from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats
-
-# (input gap, output gap) per seed: balanced, starved input, throttled output.
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
+from lanner.sim.frames import FrameMismatch, check_beats, check_records, frame_beats, seed_gaps
 
 
 class PortsTB:
@@ -45,7 +42,7 @@ class PortsTB:
 
     def seed(self, seed):
         """Reseed the gap generators; each seed also has its own input and output gap rates."""
-        gap_in, gap_out = GAPS[seed % len(GAPS)]
+        gap_in, gap_out = seed_gaps(seed)
         for n, driver in enumerate(self.sources.values()):
             driver.gap = gap_in
             driver.seed(seed * 10 + n)
