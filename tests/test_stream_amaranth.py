@@ -10,8 +10,9 @@ import pytest
 
 from lanner.rtl.frame import FramePosition
 from lanner.rtl.stream import FrameMerge, Register, pixel_layout
-from lanner.sim.amaranth_stream import receive, run_simulation, run_stream_kernel, send
-from lanner.sim.frames import frame_beats
+from lanner.sim.amaranth_stream import (receive, run_simulation, run_stream_kernel, send,
+                                        waveform_on_failure)
+from lanner.sim.frames import FrameMismatch, frame_beats
 
 LAYOUT = pixel_layout(8)
 
@@ -39,6 +40,32 @@ def test_surplus_beats_after_the_expected_count_are_returned(gaps):
     got = run_stream_kernel(lambda: Register(LAYOUT), sent, in_layout=LAYOUT, out_layout=LAYOUT,
                             count=len(sent) - 2, seed=5, gaps=gaps)
     assert got == sent
+
+
+def test_a_failed_check_repeats_the_run_with_a_waveform(tmp_path):
+    """``waveform_on_failure``: a passing check runs once, without a waveform; a failing one runs
+    the simulation again writing the waveform, and its error names the file."""
+    sent, runs = beats(40, 6), []
+
+    def run(vcd):
+        runs.append(vcd)
+        return run_stream_kernel(lambda: Register(LAYOUT), sent, in_layout=LAYOUT,
+                                 out_layout=LAYOUT, count=len(sent), seed=6, gaps=(0.3, 0.3),
+                                 vcd=vcd)
+
+    def check(expected):
+        def compare(got):
+            if got != expected:
+                raise FrameMismatch("the register reordered its beats")
+            return len(got)
+        return compare
+
+    vcd = tmp_path / "register.vcd"
+    assert waveform_on_failure(run, vcd, check(sent)) == len(sent)
+    assert runs == [None] and not vcd.exists()
+    with pytest.raises(FrameMismatch, match=r"reordered its beats \(waveform: .*register\.vcd\)$"):
+        waveform_on_failure(run, vcd, check(sent[::-1]))
+    assert runs == [None, None, vcd] and vcd.stat().st_size > 0
 
 
 def test_register_takes_a_beat_per_cycle():
