@@ -8,10 +8,10 @@ import random
 
 import pytest
 from amaranth.hdl import ResetInserter, Signal
-from amaranth.sim import Simulator
 
 from lanner.golden.confirm import MAX_M, Confirmation as GoldenConfirmation
 from lanner.rtl.confirm import Confirmation
+from lanner.sim.amaranth_stream import run_simulation
 
 PAIRS = [(n, m) for m in range(1, MAX_M + 1) for n in range(1, m + 1)]
 
@@ -57,14 +57,7 @@ def simulate(cases, seed, vcd=None):
                 ctx.set(dut.step, 0)
             got.append(detected)
 
-    sim = Simulator(top)
-    sim.add_clock(1e-8)
-    sim.add_testbench(bench)
-    if vcd is None:
-        sim.run()
-    else:
-        with sim.write_vcd(str(vcd)):
-            sim.run()
+    run_simulation(top, bench, vcd=vcd)
     return got
 
 

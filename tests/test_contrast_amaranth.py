@@ -10,10 +10,9 @@ from lanner.golden.threshold import Polarity
 from lanner.rtl.contrast import LocalContrast
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import check_stream_kernel
-from lanner.sim.frames import FrameMismatch
+from lanner.sim.frames import FrameMismatch, seed_gaps
 from contrast_cases import near_tie_cases, sky_frame
 
-GAPS = [(0.3, 0.3), (0.6, 0.1), (0.1, 0.6)]
 # The default build (3, 3) with every seed, one of them without the malformed-frame checks
 # (the top's build); other geometries with one seed each.
 CHECKS = [(1, False), (2, False), (3, True)]
@@ -43,7 +42,7 @@ def run(frames, s, d, c_l, polarity, seed, lanes, tmp_path, expected=None, max_w
                               well_formed=well_formed),
         frames, expected, lanes=lanes, in_layout=pixel_layout(9 if marked else 8, lanes),
         out_layout=pixel_layout(9 if marked else 1, lanes),
-        seed=seed, gaps=GAPS[seed % 3], setup=setup, vcd=tmp_path / "contrast.vcd",
+        seed=seed, gaps=seed_gaps(seed), setup=setup, vcd=tmp_path / "contrast.vcd",
         idle_limit=4000)
 
 

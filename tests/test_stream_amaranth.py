@@ -7,12 +7,12 @@ well-formed streams shows them as the checking one does."""
 import random
 
 import pytest
-from amaranth.sim import Simulator
 
 from lanner.rtl.frame import FramePosition
 from lanner.rtl.stream import FrameMerge, Register, pixel_layout
-from lanner.sim.amaranth_stream import receive, run_stream_kernel, send
-from lanner.sim.frames import frame_beats
+from lanner.sim.amaranth_stream import (receive, run_simulation, run_stream_kernel, send,
+                                        waveform_on_failure)
+from lanner.sim.frames import FrameMismatch, frame_beats
 
 LAYOUT = pixel_layout(8)
 
@@ -42,6 +42,32 @@ def test_surplus_beats_after_the_expected_count_are_returned(gaps):
     assert got == sent
 
 
+def test_a_failed_check_repeats_the_run_with_a_waveform(tmp_path):
+    """``waveform_on_failure``: a passing check runs once, without a waveform; a failing one runs
+    the simulation again writing the waveform, and its error names the file."""
+    sent, runs = beats(40, 6), []
+
+    def run(vcd):
+        runs.append(vcd)
+        return run_stream_kernel(lambda: Register(LAYOUT), sent, in_layout=LAYOUT,
+                                 out_layout=LAYOUT, count=len(sent), seed=6, gaps=(0.3, 0.3),
+                                 vcd=vcd)
+
+    def check(expected):
+        def compare(got):
+            if got != expected:
+                raise FrameMismatch("the register reordered its beats")
+            return len(got)
+        return compare
+
+    vcd = tmp_path / "register.vcd"
+    assert waveform_on_failure(run, vcd, check(sent)) == len(sent)
+    assert runs == [None] and not vcd.exists()
+    with pytest.raises(FrameMismatch, match=r"reordered its beats \(waveform: .*register\.vcd\)$"):
+        waveform_on_failure(run, vcd, check(sent[::-1]))
+    assert runs == [None, None, vcd] and vcd.stat().st_size > 0
+
+
 def test_register_takes_a_beat_per_cycle():
     dut = Register(LAYOUT)
     cycles = []
@@ -55,10 +81,7 @@ def test_register_takes_a_beat_per_cycle():
             moved += taken
         cycles.append(moved)
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(bench)
-    sim.run()
+    run_simulation(dut, bench)
     assert cycles[0] >= 98
 
 
@@ -86,12 +109,7 @@ def test_frame_merge_passes_whole_frames(seed):
         total = sum(len(f) for frames in streams for f in frames)
         got.extend(await receive(ctx, dut.o, LAYOUT, total, random.Random(seed), 0.3))
 
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    for n in range(3):
-        sim.add_testbench(source(n), background=True)
-    sim.add_testbench(sink)
-    sim.run()
+    run_simulation(dut, sink, background=[source(n) for n in range(3)])
     # Cut the output at each eof: every piece is one whole input frame, each stream in order.
     pieces, piece = [], []
     for beat in got:
@@ -134,10 +152,7 @@ def test_a_well_formed_position_counts_as_the_checked_one():
                 shown.append(tuple(ctx.get(getattr(dut, name)) for name in names))
                 await ctx.tick()
 
-        sim = Simulator(dut)
-        sim.add_clock(1e-8)
-        sim.add_testbench(bench)
-        sim.run()
+        run_simulation(dut, bench)
     assert seen[True] == seen[False]
     assert all(beat[4] and not beat[6] for beat in seen[True])
     assert sum(beat[5] for beat in seen[True]) == len(frames)
