@@ -109,7 +109,13 @@ class Top(wiring.Component):
         for n, kernel_in in enumerate((centroid_in.i[0], blobs.i, sky_limit.i)):
             _bits(m, binary.o[n], kernel_in, 0, 1)
         wiring.connect(m, segment.silhouette, centroid_in.i[1])
-        wiring.connect(m, centroid_in.o, centroid.i)
+        # The centroid's input is registered (timing: the Cynthion's critical path ran from the
+        # threshold's handshake through the merge into the centroid's gate and sums); the
+        # merge's source rides along in bit 1, so that each beat is gated as its source says.
+        m.submodules.centroid_reg = centroid_reg = Register(pixel_layout(2))
+        map_beats(m, centroid_in.o, centroid_reg.i)
+        m.d.comb += centroid_reg.i.p.data[0].eq(Cat(centroid_in.o.p.data[0], centroid_in.source))
+        _bits(m, centroid_reg.o, centroid.i, 0, 1)
         wiring.connect(m, binary.o[3], roi_capture.i)
         wiring.connect(m, roi_capture.o, roi_split.i)
         _bits(m, roi_split.o[0], threshold.i[1], 1, 9)     # the gray ROI
@@ -138,7 +144,7 @@ class Top(wiring.Component):
             sky_limit.density.eq(cfg.sky_density),
             roi_capture.window.eq(system.roi),
             blobs.gate.eq(system.gate), blobs.gate_en.eq(1), centroid.gate.eq(system.gate),
-            centroid.gate_en.eq(centroid_in.source == 0),       # the silhouette: ungated
+            centroid.gate_en.eq(~centroid_reg.o.p.data[0][1]),  # the silhouette: ungated
         ]
         if build.contrast:
             m.d.comb += [contrast.c_l.eq(cfg.c_l), contrast.polarity.eq(cfg.polarity_l)]
