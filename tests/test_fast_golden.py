@@ -88,14 +88,19 @@ def test_rounded_mean_next_to_every_tie():
         np.testing.assert_array_equal(got, (2 * s + k2) // (2 * k2), err_msg=f"k = {k}")
 
 
-def assert_threshold_equal(image, k, c, polarity, where):
-    got = fast_adaptive_threshold(image, k, c, polarity)
-    want = adaptive_threshold(image, k, c, polarity)
-    assert got.dtype == bool and got.shape == image.shape
+def assert_same_marks(got, want, shape, where):
+    """A fast twin's marks equal the definition's; else the first pixel that differs."""
+    assert got.dtype == bool and got.shape == shape
     if not np.array_equal(got, want):
         row, col = np.argwhere(got != want)[0]
-        pytest.fail(f"{where}: k {k}, c {c}, {polarity!r}: row {row}, column {col}, "
-                    f"expected {want[row, col]}, got {got[row, col]}")
+        pytest.fail(f"{where}: row {row}, column {col}, expected {want[row, col]}, "
+                    f"got {got[row, col]}")
+
+
+def assert_threshold_equal(image, k, c, polarity, where):
+    assert_same_marks(fast_adaptive_threshold(image, k, c, polarity),
+                      adaptive_threshold(image, k, c, polarity), image.shape,
+                      f"{where}: k {k}, c {c}, {polarity!r}")
 
 
 def test_threshold_random():
@@ -154,13 +159,9 @@ def test_threshold_rejects_as_the_definition():
 # --- local contrast -----------------------------------------------------------------------------
 
 def assert_contrast_equal(image, s, d, c_l, polarity, where):
-    got = fast_contrast(image, s, d, c_l, polarity)
-    want = contrast(image, s, d, c_l, polarity)
-    assert got.dtype == bool and got.shape == image.shape
-    if not np.array_equal(got, want):
-        row, col = np.argwhere(got != want)[0]
-        pytest.fail(f"{where}: s {s}, d {d}, c_l {c_l}, {polarity!r}: row {row}, column {col}, "
-                    f"expected {want[row, col]}, got {got[row, col]}")
+    assert_same_marks(fast_contrast(image, s, d, c_l, polarity),
+                      contrast(image, s, d, c_l, polarity), image.shape,
+                      f"{where}: s {s}, d {d}, c_l {c_l}, {polarity!r}")
 
 
 def test_contrast_random():
