@@ -22,10 +22,9 @@ sums): a cell reaching past the border sums replicated pixels. This is what the 
 generator gives (``docs/borders.md``).
 
 :func:`contrast` is the definition, written as the gateware computes it; :func:`fast_contrast` is
-its exact twin on OpenCV's integer box sums, which the per-frame system will run.
+its exact twin on OpenCV's integer box sums, in strips, which the per-frame system runs.
 """
 
-import functools
 import operator
 
 import cv2
@@ -34,7 +33,8 @@ import numpy as np
 from . import _check
 from .threshold import Polarity, _polarity
 
-__all__ = ["DIRECTIONS", "contrast", "contrast_scores", "fast_contrast", "window_side"]
+__all__ = ["DIRECTIONS", "FAST_MAX_S", "STRIP_PIXELS", "contrast", "contrast_scores",
+           "fast_contrast", "window_side"]
 
 #: (dy, dx) of one cell of each opposite pair; the other cell is at (−dy, −dx).
 DIRECTIONS = ((0, 1), (1, 1), (1, 0), (1, -1))
@@ -70,12 +70,6 @@ def _cells(image, s, d):
 def _pairs(cell, d, add=operator.add):
     """The four pair sums V_k (a list) of ``cell(oy, ox)``, the cell sums."""
     return [add(cell(dy * d, dx * d), cell(-dy * d, -dx * d)) for dy, dx in DIRECTIONS]
-
-
-def _sum_depth(s):
-    """The narrowest OpenCV depth that holds every pair sum plus the margin's size, ``510·s² +
-    511·s²`` at most."""
-    return cv2.CV_16U if 1021 * s * s <= 0xFFFF else cv2.CV_32S
 
 
 def _margin(c_l, s):
@@ -153,27 +147,51 @@ def contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
     return out
 
 
+#: Largest cell side of :func:`fast_contrast`'s int32 sums (``511·s² <= 2³¹ − 1``); larger
+#: cells take :func:`contrast`.
+FAST_MAX_S = 2049
+
+#: Pixels per strip of :func:`fast_contrast` (about 240 rows of a 2200-pixel frame): few enough
+#: that a strip's intermediates stay in the cache, enough that the Python calls per strip cost
+#: little.
+STRIP_PIXELS = 1 << 19
+
+
+def _score_depth(s):
+    """The OpenCV depth and NumPy type of :func:`fast_contrast`'s sums and scores: int16 when
+    the pair sums, the scores and the cut margin, all within ±511·s², fit (s <= 7), else
+    int32."""
+    return (cv2.CV_16S, np.int16) if 511 * s * s <= 0x7FFF else (cv2.CV_32S, np.int32)
+
+
 def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
-    """:func:`contrast`, bit for bit, on one OpenCV box filter and array slices.
+    """:func:`contrast`, bit for bit, in horizontal strips of OpenCV passes.
 
     Why it is exact:
 
-    1. The image is padded by ``d`` on every side with ``cv2.copyMakeBorder(BORDER_REPLICATE)``
-       and box-filtered (``cv2.boxFilter``, ``normalize=False``, ``BORDER_REPLICATE``): OpenCV
-       sums in int32 and stores the sums, at most ``255·s²``, in uint16 (or int32 for
-       ``s > 11``), so they are exact. Replicating a replicated image is replicating the image
-       (the nearest pixel of the padded image outside it is a copy of the nearest pixel of the
-       image), so the box sum at padded position ``(y + d + oy, x + d + ox)`` for
-       ``|oy|, |ox| <= d`` sums exactly the pixels of the cell at ``(oy, ox)`` in the replicated
-       window of :func:`contrast`.
-    2. The pair sums and ``2C`` (``cv2.add``, saturating) are at most ``510·s²``, and with the
-       margin's size ``|c_l·s²| <= 511·s²`` added at most ``1021·s²``, which the depth holds
-       (:func:`_sum_depth`): nothing saturates. ``cv2.max`` and ``cv2.min`` are exact.
-    3. ``V_k <= 2C − c_l·s²`` for every k is ``max_k V_k <= 2C − c_l·s²``, i.e.
-       ``B >= c_l·s²``; the dark test likewise with ``min_k V_k``. Each is compared with the
-       margin's size added to the side it belongs to (``max_k V_k + c_l·s² <= 2C`` for
-       ``c_l >= 0``, ``max_k V_k <= 2C + |c_l|·s²`` below), so that no value is negative and
-       the comparisons stay in the sums' own unsigned depth.
+    1. Strips: the rows ``top .. top + n − 1`` of the result depend only on the image rows
+       within ``r = d + s // 2`` of them (the cells' rows), replicated past the image's top and
+       bottom. Each strip of rows is copied with ``r`` rows of halo either side and ``d``
+       columns either side (``cv2.copyMakeBorder``, ``BORDER_REPLICATE``), the halo taken from
+       the image where it exists: only rows past the image's own edge are replicated, from its
+       own first or last row.
+    2. That copy is box-filtered (``cv2.boxFilter``, ``normalize=False``, ``BORDER_REPLICATE``):
+       OpenCV sums in int32 and stores the sums, at most ``255·s²``, in int16 or int32
+       (:func:`_score_depth`), so they are exact. Only the box rows ``r − d .. r + d + n − 1``
+       are read; each sums copied rows within ``s // 2`` of it, so the filter's own border (a
+       strip's edge row replicated) never enters. Across the columns, replicating the copy
+       is replicating the image (the copy's nearest pixel outside it is a copy of the image's
+       nearest pixel), so the box sum at copy position ``(y + r + oy, x + d + ox)``,
+       ``|oy|, |ox| <= d``, sums exactly the cell at ``(oy, ox)`` of :func:`contrast`'s
+       replicated window.
+    3. The pair sums and ``2C`` lie in ``0 .. 510·s²``, the scores ``B``, ``D`` within
+       ``±510·s²`` and the margin is cut to ``±511·s²`` (:func:`_margin`), all inside the
+       depth: ``cv2.add`` and ``cv2.subtract`` never saturate, and ``cv2.max``, ``cv2.min``
+       are exact. Cells wider than :data:`FAST_MAX_S` take :func:`contrast`.
+    4. ``V_k <= 2C − c_l·s²`` for every k is ``max_k V_k <= 2C − c_l·s²``, i.e.
+       ``B >= c_l·s²``; the dark test likewise with ``min_k V_k`` and ``D``; either is
+       ``max(B, D) >= c_l·s²``. The one comparison is ``np.greater_equal`` of the score, in
+       its own type, with the margin, a Python integer that type holds.
 
     Parameters and result as :func:`contrast`.
     """
@@ -181,24 +199,50 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
     s, d = _check_geometry(s, d)
     c_l = _check.integer(c_l, "c_l")
     polarity = _polarity(polarity)
+    if s > FAST_MAX_S:
+        return contrast(image, s, d, c_l, polarity)
     rows, cols = image.shape
-    padded = cv2.copyMakeBorder(image, d, d, d, d, cv2.BORDER_REPLICATE)
-    box = cv2.boxFilter(padded, _sum_depth(s), (s, s), normalize=False,
-                        borderType=cv2.BORDER_REPLICATE)
-    pairs = _pairs(lambda oy, ox: box[d + oy:d + oy + rows, d + ox:d + ox + cols],
-                   d, add=cv2.add)
-    centre = box[d:d + rows, d:d + cols]
-    twice = cv2.add(centre, centre)
+    r = d + s // 2
+    depth, dtype = _score_depth(s)
+    strip = min(max(STRIP_PIXELS // cols, 1), rows)
+    # Buffers reused by every strip: no new full-frame array but the result.
+    copy = np.empty((strip + 2 * r, cols + 2 * d), np.uint8)
+    sums = np.empty(copy.shape, dtype)
+    buffers = np.empty((4, strip, cols), dtype)
     margin = _margin(c_l, s)
-
-    def at_most(low, high):
-        """``low + margin <= high``, the margin's size added to the side that keeps both >= 0
-        (NumPy: OpenCV takes a small array beside a number for a scalar)."""
-        return low + margin <= high if margin >= 0 else low <= high + -margin
-
-    out = np.zeros(image.shape, dtype=bool)
-    if polarity & Polarity.BRIGHT:
-        out |= at_most(functools.reduce(cv2.max, pairs), twice)
-    if polarity & Polarity.DARK:
-        out |= at_most(twice, functools.reduce(cv2.min, pairs))
+    out = np.empty(image.shape, bool)
+    for top in range(0, rows, strip):
+        n = min(strip, rows - top)
+        first, last = max(top - r, 0), min(top + n + r, rows)
+        window = cv2.copyMakeBorder(image[first:last], first - (top - r), top + n + r - last,
+                                    d, d, cv2.BORDER_REPLICATE, dst=copy[:n + 2 * r])
+        box = cv2.boxFilter(window, depth, (s, s), dst=sums[:n + 2 * r], normalize=False,
+                            borderType=cv2.BORDER_REPLICATE)
+        score = _strip_score(lambda oy, ox: box[r + oy:r + oy + n, d + ox:d + ox + cols], d,
+                             polarity, *(b[:n] for b in buffers))
+        np.greater_equal(score, margin, out=out[top:top + n])
     return out
+
+
+def _strip_score(cell, d, polarity, high, low, pair, twice):
+    """``B``, ``D`` or, for both polarities, ``max(B, D)`` of one strip from its cell sums
+    ``cell(oy, ox)``, computed in the four buffers (arrays of the strip's shape and the sums'
+    type)."""
+    for k, (dy, dx) in enumerate(DIRECTIONS):
+        v = cv2.add(cell(dy * d, dx * d), cell(-dy * d, -dx * d), dst=pair if k else high)
+        if k == 0:
+            most = least = v
+            continue
+        # The minimum first: at k = 1 both read the first pair, which the maximum overwrites.
+        if polarity & Polarity.DARK:
+            least = cv2.min(least, v, dst=low)
+        if polarity & Polarity.BRIGHT:
+            most = cv2.max(most, v, dst=high)
+    centre = cell(0, 0)
+    twice = cv2.add(centre, centre, dst=twice)
+    if polarity == Polarity.DARK:
+        return cv2.subtract(least, twice, dst=low)
+    bright = cv2.subtract(twice, most, dst=high)
+    if polarity == Polarity.BRIGHT:
+        return bright
+    return cv2.max(bright, cv2.subtract(least, twice, dst=low), dst=high)

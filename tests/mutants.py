@@ -85,8 +85,11 @@ MUTANTS = [
            ("tests/test_contrast_golden.py",)),
     # --- golden: the fast twins the system runs (docs/system.md, Speed) -------------------------
     Mutant("fast contrast: a score of exactly c_l·s² is no mark", "golden/contrast.py",
-           "return low + margin <= high if margin >= 0",
-           "return low + margin < high if margin >= 0", FAST_GOLDEN),
+           "np.greater_equal(score, margin, out=out[top:top + n])",
+           "np.greater(score, margin, out=out[top:top + n])", FAST_GOLDEN),
+    Mutant("fast contrast: a strip's halo one row short at the top", "golden/contrast.py",
+           "first, last = max(top - r, 0), min(top + n + r, rows)",
+           "first, last = max(top - r + 1, 0), min(top + n + r, rows)", FAST_GOLDEN),
     Mutant("fast threshold: a difference of exactly c is no mark", "golden/threshold.py",
            "        return excess >= c\n", "        return excess > c\n", FAST_GOLDEN),
     Mutant("fast gray: R and B weights swapped", "golden/gray.py",

@@ -15,7 +15,8 @@ import pytest
 from lanner.golden.blobs import (BlobTable, _roots, blobs, fast_blobs, fast_gated_candidate,
                                  fast_sky_limit, gated_candidate, select, sky_limit)
 from lanner.golden.centroid import Moments, centroid, gated
-from lanner.golden.contrast import contrast, fast_contrast
+import lanner.golden.contrast as contrast_module
+from lanner.golden.contrast import FAST_MAX_S, contrast, fast_contrast
 from lanner.golden.gray import fast_gray, gray
 from lanner.golden.kalman import Params
 from lanner.golden.morph import close, fast_close
@@ -26,7 +27,7 @@ from lanner.golden.system import FAST, REFERENCE, Config, System
 from lanner.golden.threshold import (FAST_MAX_K, Polarity, _sum_depth, adaptive_threshold,
                                      box_sum, fast_adaptive_threshold, rounded_mean)
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
-from contrast_cases import near_tie_cases
+from contrast_cases import near_tie_cases, sky_frame
 from recall_cases import ADVERSARIAL
 from synthetic import moving_target
 from test_golden import random_binary, random_gray, random_shape
@@ -168,7 +169,7 @@ def test_contrast_random():
     rng = np.random.default_rng(31)
     for case in range(200):
         shape = random_shape(rng)
-        s, d = int(rng.choice([1, 3, 5, 7, 13])), int(rng.integers(1, 7))   # 13: int32 sums
+        s, d = int(rng.choice([1, 3, 5, 7, 9, 13])), int(rng.integers(1, 7))   # 9, 13: int32
         c_l = int(rng.integers(-600, 601)) if case % 5 == 0 else int(rng.integers(-4, 20))
         assert_contrast_equal(random_gray(rng, shape), s, d, c_l,
                               Polarity(int(rng.integers(1, 4))), f"case {case}")
@@ -196,8 +197,63 @@ def test_contrast_near_ties(s, d):
                 assert_contrast_equal(frame, s, d, c_l, polarity, f"frame {n}")
 
 
-def test_contrast_on_the_bundled_real_frame():
+def strips_of(monkeypatch, rows, cols):
+    """Make :func:`fast_contrast` cut frames ``cols`` wide into strips of ``rows`` rows."""
+    monkeypatch.setattr(contrast_module, "STRIP_PIXELS", rows * cols)
+
+
+@pytest.mark.parametrize("strip", [1, 2, 3, 5, 8])
+def test_contrast_in_strips(strip, monkeypatch):
+    """Strips of a few rows: many strip boundaries, a last strip shorter than the others, halos
+    (d + s // 2 rows) longer than a strip and than the frame, the top and bottom replicated into
+    the first and last strips; sums in int16 (s <= 7) and int32, every polarity, c_l negative
+    too."""
+    rng = np.random.default_rng(40 + strip)
+    for case in range(40):
+        shape = random_shape(rng, largest=40)
+        strips_of(monkeypatch, strip, shape[1])
+        image = random_gray(rng, shape) if case % 3 else sky_frame(rng, shape)
+        s, d = int(rng.choice([1, 3, 5, 7, 9])), int(rng.integers(1, 5))
+        c_l = int(rng.integers(-600, 601)) if case % 5 == 0 else int(rng.integers(-4, 20))
+        for polarity in Polarity:
+            assert_contrast_equal(image, s, d, c_l, polarity, f"case {case}, strips of {strip}")
+    for shape in EDGE_SHAPES:
+        strips_of(monkeypatch, strip, shape[1])
+        for name, image in edge_images(shape, rng).items():
+            for c_l in (-511, 0, 1, 511):
+                for polarity in Polarity:
+                    assert_contrast_equal(image, 3, 3, c_l, polarity,
+                                          f"{name} {shape}, strips of {strip}")
+
+
+def test_contrast_near_ties_across_default_strips():
+    """A frame of three strips at the default size (the last one short), with scores at c_l·s²
+    and one step either side."""
+    cols = 1100
+    rows = 2 * (contrast_module.STRIP_PIXELS // cols) + 57
+    frames, thresholds = near_tie_cases(np.random.default_rng(7), [(rows, cols)], 3, 3)
+    for c_l in thresholds:
+        for polarity in Polarity:
+            assert_contrast_equal(frames[0], 3, 3, c_l, polarity, f"{rows} x {cols}")
+
+
+def test_contrast_largest_cells():
+    """Sums near the top of int32 (s = FAST_MAX_S: 2C = 510·s² on a white frame, the margin
+    ±511·s²) and, past it, the definition: 2×3 frames, whose cells reach far past the border."""
+    images = {"full": np.full((2, 3), 255, np.uint8),
+              "levels": np.array([[255, 0, 255], [0, 0, 255]], np.uint8)}
+    for name, image in images.items():
+        for c_l in (-511, -1, 0, 511):
+            for polarity in Polarity:
+                assert_contrast_equal(image, FAST_MAX_S, 1, c_l, polarity, name)
+    assert_contrast_equal(images["levels"], FAST_MAX_S + 2, 1, 0, Polarity.BOTH, "levels")
+
+
+@pytest.mark.parametrize("strip", [None, 37])
+def test_contrast_on_the_bundled_real_frame(strip, monkeypatch):
     image = gray(cv2.imread(str(ASSET), cv2.IMREAD_COLOR))
+    if strip:
+        strips_of(monkeypatch, strip, image.shape[1])
     for s, d, c_l in ((3, 3, 7), (1, 2, 4), (5, 4, 3)):
         for polarity in Polarity:
             assert_contrast_equal(image, s, d, c_l, polarity, ASSET.name)
