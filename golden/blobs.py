@@ -9,7 +9,11 @@ hardware needs a row of labels and a table of open blobs, at most ``(width + 1) 
 (no row holds more runs), and therefore never overflows.
 
 :func:`select` chooses the acquisition candidate among the completed blobs with a total order, so
-that the choice does not depend on the order in which blobs complete.
+that the choice does not depend on the order in which blobs complete. With a score image (the
+local contrast's, :func:`lanner.golden.contrast.score`) each blob also carries its *peak*, the
+largest score of its pixels, and the order takes the highest peak first, then the largest
+(``docs/system.md`` step 3): a cloud's large, faint texture blob no longer outranks a small,
+sharp aircraft.
 
 :func:`blobs`, :func:`select` and :func:`sky_limit` are the definitions, one row at a time as the
 stream runs; :func:`fast_blobs` (a :class:`BlobTable`) and :func:`fast_sky_limit` are their
@@ -25,8 +29,21 @@ import numpy as np
 from . import _check
 from .centroid import EMPTY, Moments, centroid, gate_slices, gated
 
-__all__ = ["blobs", "select", "sky_limit", "gated_candidate",
+__all__ = ["Scored", "blobs", "select", "sky_limit", "gated_candidate",
            "BlobTable", "fast_blobs", "fast_sky_limit", "fast_gated_candidate"]
+
+
+class Scored(NamedTuple):
+    """A blob with its peak score.
+
+    Members
+    -------
+    moments : Moments
+    peak : int
+        The largest score of its pixels.
+    """
+    moments: Moments
+    peak: int
 
 
 def _runs(row):
@@ -41,24 +58,30 @@ def _merge(a, b):
                    max(a.ymax, b.ymax))
 
 
-def blobs(image):
+def blobs(image, score=None):
     """The 8-connected components of a binary image, as :class:`Moments` in completion order.
 
     Parameters
     ----------
     image : numpy.ndarray
         2-D bool array.
+    score : numpy.ndarray, optional
+        2-D uint8 array of the image's shape: each blob's peak is the largest score of its
+        pixels.
 
     Returns
     -------
-    list of Moments
+    list of Moments, or of Scored with ``score``
         One per component, in the order the stream completes them (by the row after their last
         row, then by their leftmost run in their last row).
     """
     image = _check.binary_image(image)
+    if score is not None:
+        score = _check_score(score, image)
     done = []
     open_runs = []         # (start, stop, blob id) of the previous row
     table = {}             # open blob id -> Moments
+    peaks = {}             # open blob id -> peak
     parent = {}            # merged id -> surviving id
     next_id = 0
 
@@ -81,38 +104,53 @@ def blobs(image):
                 k += 1
             n = stop - start
             moments = Moments(n, n * (start + stop - 1) // 2, n * y, start, stop - 1, y, y)
+            peak = int(score[y, start:stop].max()) if score is not None else 0
             if ids:
                 root = min(ids)
                 for other in sorted(set(ids) - {root}):
                     table[root] = _merge(table[root], table.pop(other))
+                    peaks[root] = max(peaks[root], peaks.pop(other))
                     parent[other] = root
                 table[root] = _merge(table[root], moments)
+                peaks[root] = max(peaks[root], peak)
             else:
                 root, next_id = next_id, next_id + 1
-                table[root] = moments
+                table[root], peaks[root] = moments, peak
             continued.add(root)
             row_runs.append((start, stop, root))
         # Blobs of the row above that no run of this row continued are complete.
         for _, _, i in open_runs:
             root = find(i)
             if root in table and root not in continued:
-                done.append(table.pop(root))
+                moments, peak = table.pop(root), peaks.pop(root)
+                done.append(moments if score is None else Scored(moments, peak))
         open_runs = row_runs
     return done
 
 
-def _key(m):
-    # Largest first; ties go to the blob that starts higher, then further left, then the rest of
-    # its moments, so the choice is a total order independent of completion order.
-    return (m.count, -m.ymin, -m.xmin, -m.ymax, -m.xmax, -m.sum_y, -m.sum_x)
+def _check_score(score, image):
+    score = _check.gray_image(score, "score")
+    if score.shape != image.shape:
+        raise ValueError(f"score must have the image's shape {image.shape}, not {score.shape}")
+    return score
+
+
+def _key(candidate):
+    # Highest peak first, then largest; ties go to the blob that starts higher, then further
+    # left, then the rest of its moments, so the choice is a total order independent of
+    # completion order.
+    m, peak = candidate if isinstance(candidate, Scored) else (candidate, 0)
+    return (peak, m.count, -m.ymin, -m.xmin, -m.ymax, -m.xmax, -m.sum_y, -m.sum_x)
 
 
 def select(candidates, max_side, min_count):
-    """The acquisition candidate: the largest blob that fits a ``max_side`` square.
+    """The acquisition candidate: the blob of the highest peak, then the largest, among those
+    that fit a ``max_side`` square.
 
     Parameters
     ----------
-    candidates : iterable of Moments
+    candidates : iterable of Moments or of Scored
+        Blobs without a score have peak 0.
     max_side : int
         Blobs wider or taller than this (horizon bands, cloud edges, ground) are not candidates.
     min_count : int
@@ -121,12 +159,17 @@ def select(candidates, max_side, min_count):
     Returns
     -------
     Moments or None
+        The chosen blob's moments.
     """
     max_side = _check.positive(max_side, "max_side")
     min_count = _check.positive(min_count, "min_count")
-    fitting = [m for m in candidates if m.count >= min_count
+    fitting = [c for c in candidates if (m := _moments(c)).count >= min_count
                and m.xmax - m.xmin < max_side and m.ymax - m.ymin < max_side]
-    return max(fitting, key=_key) if fitting else None
+    return _moments(max(fitting, key=_key)) if fitting else None
+
+
+def _moments(candidate):
+    return candidate.moments if isinstance(candidate, Scored) else candidate
 
 
 def sky_limit(image, density):
@@ -142,18 +185,20 @@ def sky_limit(image, density):
     return int(dense[0]) if len(dense) else image.shape[0]
 
 
-def gated_candidate(binary, gate, max_side, min_count):
+def gated_candidate(binary, gate, max_side, min_count, score=None):
     """The gate stage of the system: the centroid of the gated binary image and the acquisition
-    candidate among its blobs (:func:`select`; None when there is none)."""
+    candidate among its blobs (:func:`select`, peaks from ``score`` when given; None when there
+    is none)."""
     in_gate = gated(binary, gate)
-    return centroid(in_gate), select(blobs(in_gate), max_side, min_count)
+    return centroid(in_gate), select(blobs(in_gate, score), max_side, min_count)
 
 
 # --- Fast exact twins ---------------------------------------------------------------------------
 
 class BlobTable(NamedTuple):
     """The blobs of a binary image as columns: int64 arrays with one entry per blob, in the
-    completion order of :func:`blobs` (the members of :class:`~lanner.golden.centroid.Moments`)."""
+    completion order of :func:`blobs` (the members of :class:`~lanner.golden.centroid.Moments`,
+    then the peaks, 0 without a score)."""
     count: np.ndarray
     sum_x: np.ndarray
     sum_y: np.ndarray
@@ -161,10 +206,15 @@ class BlobTable(NamedTuple):
     xmax: np.ndarray
     ymin: np.ndarray
     ymax: np.ndarray
+    peak: np.ndarray
 
     def moments(self):
         """The blobs as a list of :class:`Moments`, equal to :func:`blobs`' list."""
-        return [Moments(*(int(v) for v in row)) for row in zip(*self)]
+        return [Moments(*(int(v) for v in row)) for row in zip(*self[:len(Moments._fields)])]
+
+    def scored(self):
+        """The blobs as a list of :class:`Scored`, equal to :func:`blobs`' list with a score."""
+        return [Scored(m, int(p)) for m, p in zip(self.moments(), self.peak)]
 
     def total(self):
         """The :class:`Moments` of every set pixel together (what :func:`~lanner.golden.centroid.
@@ -177,8 +227,9 @@ class BlobTable(NamedTuple):
 
     def select(self, max_side, min_count):
         """:func:`select` on this table, vectorised: the same filter, and the maximum of the same
-        key found by one ``np.lexsort`` (its last key is the primary one). The key holds every
-        member, so equal keys are equal blobs and which of them is taken does not matter."""
+        key found by one ``np.lexsort`` (its last key, the peak, is the primary one). The key
+        holds every member, so equal keys are equal blobs and which of them is taken does not
+        matter."""
         max_side = _check.positive(max_side, "max_side")
         min_count = _check.positive(min_count, "min_count")
         fit = np.flatnonzero((self.count >= min_count) & (self.xmax - self.xmin < max_side)
@@ -187,8 +238,8 @@ class BlobTable(NamedTuple):
             return None
         c = BlobTable(*(column[fit] for column in self))
         best = fit[np.lexsort((-c.sum_x, -c.sum_y, -c.xmax, -c.ymax, -c.xmin, -c.ymin,
-                               c.count))[-1]]
-        return Moments(*(int(column[best]) for column in self))
+                               c.count, c.peak))[-1]]
+        return Moments(*(int(column[best]) for column in self[:len(Moments._fields)]))
 
 
 def _roots(a, b, n):
@@ -209,8 +260,9 @@ def _roots(a, b, n):
             parent = grand
 
 
-def fast_blobs(image, gate=None):
-    """:func:`blobs` of ``gated(image, gate)``, as a :class:`BlobTable`, by whole-array steps.
+def fast_blobs(image, gate=None, score=None):
+    """:func:`blobs` of ``gated(image, gate)`` (with ``score``), as a :class:`BlobTable`, by
+    whole-array steps.
 
     Why it is the same table:
 
@@ -229,8 +281,12 @@ def fast_blobs(image, gate=None):
     6. :func:`blobs` completes a blob at the row after its last one, and orders the blobs that
        complete together by their leftmost run in that last row: a sort on (last row, start of
        that run) gives the same order.
+    7. A blob's peak is the largest score of its runs' pixels: the scores at the listed pixels,
+       their maximum per run (``np.maximum.reduceat``), then per blob.
     """
     image = _check.binary_image(image)
+    if score is not None:
+        score = _check_score(score, image)
     cols = image.shape[1]
     x0 = y0 = 0
     if gate is not None:
@@ -242,6 +298,8 @@ def fast_blobs(image, gate=None):
     points = points.reshape(-1, 2).astype(np.int64)      # (x, y) pairs
     x, y = points[:, 0] + x0, points[:, 1] + y0
     first = np.flatnonzero(np.concatenate(([True], (x[1:] != x[:-1] + 1) | (y[1:] != y[:-1]))))
+    run_peak = (np.maximum.reduceat(score[y, x].astype(np.int64), first) if score is not None
+                else np.zeros(len(first), np.int64))
     start, row = x[first], y[first]
     stop = x[np.concatenate((first[1:], [len(x)])) - 1]          # inclusive
     # Keys that order (row, column): column -1 .. cols of a row stay between its neighbours'.
@@ -255,14 +313,15 @@ def fast_blobs(image, gate=None):
     root = _roots(above, below, len(first))
     order = np.argsort(root, kind="stable")           # runs of a blob together, raster order
     group = np.flatnonzero(np.concatenate(([True], root[order][1:] != root[order][:-1])))
-    start, stop, row = start[order], stop[order], row[order]
+    start, stop, row, run_peak = start[order], stop[order], row[order], run_peak[order]
     n = stop - start + 1
     ymax = np.maximum.reduceat(row, group)
     last_row = row == np.repeat(ymax, np.diff(np.concatenate((group, [len(order)]))))
     last_start = np.minimum.reduceat(np.where(last_row, start, cols), group)
     table = BlobTable(np.add.reduceat(n, group), np.add.reduceat(n * (start + stop) // 2, group),
                       np.add.reduceat(n * row, group), np.minimum.reduceat(start, group),
-                      np.maximum.reduceat(stop, group), np.minimum.reduceat(row, group), ymax)
+                      np.maximum.reduceat(stop, group), np.minimum.reduceat(row, group), ymax,
+                      np.maximum.reduceat(run_peak, group))
     completion = np.lexsort((last_start, ymax))
     return BlobTable(*(column[completion] for column in table))
 
@@ -276,8 +335,8 @@ def fast_sky_limit(image, density):
     return int(dense[0]) if len(dense) else image.shape[0]
 
 
-def fast_gated_candidate(binary, gate, max_side, min_count):
+def fast_gated_candidate(binary, gate, max_side, min_count, score=None):
     """:func:`gated_candidate` from one :class:`BlobTable`: the gated centroid is the total of
     the gated image's blobs (every set pixel is in exactly one blob)."""
-    table = fast_blobs(binary, gate)
+    table = fast_blobs(binary, gate, score)
     return table.total(), table.select(max_side, min_count)

@@ -21,8 +21,15 @@ image border replicated (OpenCV's ``BORDER_REPLICATE`` applied to the image, not
 sums): a cell reaching past the border sums replicated pixels. This is what the shared window
 generator gives (``docs/borders.md``).
 
-:func:`contrast` is the definition, written as the gateware computes it; :func:`fast_contrast` is
-its exact twin on OpenCV's integer box sums, in strips, which the per-frame system runs.
+The *score* of a pixel (:func:`score`) is the larger of the enabled scores and 0, shifted right
+by :data:`SCORE_SHIFT` and cut to 8 bits: how far its cell stands out. The blob stage keeps the
+largest score of each blob, its peak, to choose the acquisition candidate (``docs/system.md``
+step 3).
+
+:func:`contrast` and :func:`score` are the definitions, written as the gateware computes them;
+:func:`fast_contrast` and :func:`fast_score` are their exact twins on OpenCV's integer box sums,
+in strips, and :func:`fast_contrast_and_score` gives both from one pass, as the per-frame system
+runs them (:func:`contrast_and_score` being its definition).
 """
 
 import operator
@@ -33,11 +40,17 @@ import numpy as np
 from . import _check
 from .threshold import Polarity, _polarity
 
-__all__ = ["DIRECTIONS", "FAST_MAX_S", "STRIP_PIXELS", "contrast", "contrast_scores",
-           "fast_contrast", "window_side"]
+__all__ = ["DIRECTIONS", "FAST_MAX_S", "SCORE_SHIFT", "STRIP_PIXELS", "contrast",
+           "contrast_and_score", "contrast_scores", "fast_contrast", "fast_contrast_and_score",
+           "fast_score", "score", "window_side"]
 
 #: (dy, dx) of one cell of each opposite pair; the other cell is at (−dy, −dx).
 DIRECTIONS = ((0, 1), (1, 1), (1, 0), (1, -1))
+
+#: A score's unit is ``2^SCORE_SHIFT`` of the scores' ``1/(2s²)`` grey level: 4/9 of a grey
+#: level at s = 3, so that 8 bits reach 113 grey levels, more than any target's contrast seen
+#: in the renders or the real clips (``docs/kernels.md``, "Local contrast").
+SCORE_SHIFT = 3
 
 
 def _check_geometry(s, d):
@@ -147,6 +160,41 @@ def contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
     return out
 
 
+def score(image, s=3, d=3, polarity=Polarity.BOTH):
+    """The score of every pixel: ``min(max(B, D, 0) >> SCORE_SHIFT, 255)``, with B counted only
+    for the bright polarity and D only for the dark one.
+
+    Parameters
+    ----------
+    image : numpy.ndarray
+        2-D uint8 gray image.
+    s, d : int
+        Cell side (odd, at least 1) and cell distance (at least 1), as :func:`contrast_scores`.
+    polarity : Polarity or str
+        Which scores count: ``BRIGHT`` B, ``DARK`` D, ``BOTH`` the larger, or their names.
+
+    Returns
+    -------
+    numpy.ndarray
+        2-D uint8 array of the image's shape.
+    """
+    image = _check.gray_image(image)
+    s, d = _check_geometry(s, d)
+    polarity = _polarity(polarity)
+    bright, dark = contrast_scores(image, s, d)
+    best = np.zeros(image.shape, np.int64)
+    if polarity & Polarity.BRIGHT:
+        best = np.maximum(best, bright)
+    if polarity & Polarity.DARK:
+        best = np.maximum(best, dark)
+    return np.minimum(best >> SCORE_SHIFT, 255).astype(np.uint8)
+
+
+def contrast_and_score(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
+    """``(contrast(...), score(...))`` of one image: the system's contrast stage, defined."""
+    return contrast(image, s, d, c_l, polarity), score(image, s, d, polarity)
+
+
 #: Largest cell side of :func:`fast_contrast`'s int32 sums (``511·s² <= 2³¹ − 1``); larger
 #: cells take :func:`contrast`.
 FAST_MAX_S = 2049
@@ -193,24 +241,51 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
        ``max(B, D) >= c_l·s²``. The one comparison is ``np.greater_equal`` of the score, in
        its own type, with the margin, a Python integer that type holds.
 
-    Parameters and result as :func:`contrast`.
+    Parameters and result as :func:`contrast` (the passes: :func:`_fast`).
     """
+    return _fast(image, s, d, c_l, polarity, marks=True, scores=False)[0]
+
+
+def fast_score(image, s=3, d=3, polarity=Polarity.BOTH):
+    """:func:`score`, bit for bit, from the strips of :func:`fast_contrast`.
+
+    Why it is exact: a strip's score (``B``, ``D`` or ``max(B, D)``, steps 1-4 of
+    :func:`fast_contrast`) is exact in its type; shifting it right by :data:`SCORE_SHIFT`
+    (``np.right_shift``, an arithmetic shift, as ``>>`` on Python integers) and cutting it to
+    0 .. 255 (``np.clip``) is ``min(max(x, 0) >> SCORE_SHIFT, 255)``, since a shift keeps the
+    sign and the order.
+
+    Parameters and result as :func:`score`.
+    """
+    return _fast(image, s, d, 0, polarity, marks=False, scores=True)[1]
+
+
+def fast_contrast_and_score(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
+    """:func:`contrast_and_score`, bit for bit: :func:`fast_contrast` and :func:`fast_score`
+    from one set of strips."""
+    return _fast(image, s, d, c_l, polarity, marks=True, scores=True)
+
+
+def _fast(image, s, d, c_l, polarity, marks, scores):
+    """The strips of :func:`fast_contrast`: ``(marks or None, scores or None)``."""
     image = _check.gray_image(image)
     s, d = _check_geometry(s, d)
     c_l = _check.integer(c_l, "c_l")
     polarity = _polarity(polarity)
     if s > FAST_MAX_S:
-        return contrast(image, s, d, c_l, polarity)
+        return (contrast(image, s, d, c_l, polarity) if marks else None,
+                score(image, s, d, polarity) if scores else None)
     rows, cols = image.shape
     r = d + s // 2
     depth, dtype = _score_depth(s)
     strip = min(max(STRIP_PIXELS // cols, 1), rows)
-    # Buffers reused by every strip: no new full-frame array but the result.
+    # Buffers reused by every strip: no new full-frame array but the results.
     copy = np.empty((strip + 2 * r, cols + 2 * d), np.uint8)
     sums = np.empty(copy.shape, dtype)
     buffers = np.empty((4, strip, cols), dtype)
     margin = _margin(c_l, s)
-    out = np.empty(image.shape, bool)
+    out = np.empty(image.shape, bool) if marks else None
+    scored = np.empty(image.shape, np.uint8) if scores else None
     for top in range(0, rows, strip):
         n = min(strip, rows - top)
         first, last = max(top - r, 0), min(top + n + r, rows)
@@ -218,10 +293,15 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
                                     d, d, cv2.BORDER_REPLICATE, dst=copy[:n + 2 * r])
         box = cv2.boxFilter(window, depth, (s, s), dst=sums[:n + 2 * r], normalize=False,
                             borderType=cv2.BORDER_REPLICATE)
-        score = _strip_score(lambda oy, ox: box[r + oy:r + oy + n, d + ox:d + ox + cols], d,
+        value = _strip_score(lambda oy, ox: box[r + oy:r + oy + n, d + ox:d + ox + cols], d,
                              polarity, *(b[:n] for b in buffers))
-        np.greater_equal(score, margin, out=out[top:top + n])
-    return out
+        if marks:
+            np.greater_equal(value, margin, out=out[top:top + n])
+        if scores:
+            # In place: the strip's score is not read again.
+            np.clip(np.right_shift(value, SCORE_SHIFT, out=value), 0, 255, out=value)
+            scored[top:top + n] = value
+    return out, scored
 
 
 def _strip_score(cell, d, polarity, high, low, pair, twice):

@@ -1,7 +1,7 @@
 """The per-frame system of ``docs/system.md``, in the gateware's exact integer arithmetic.
 
 For every frame: global adaptive threshold, ORed with the local contrast → gate (sky rows while acquiring, the ROI while
-tracking) → gated centroid and blob table → ROI capture (the window was fixed before the frame)
+tracking) → gated centroid and blob table, each blob with its peak local-contrast score → ROI capture (the window was fixed before the frame)
 → ROI segmentation with recall → measurement → integer Kalman step → confirmation → the next
 frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the gateware top
 (:mod:`lanner.rtl.top`) produces the same records, byte for byte, its per-frame controller
@@ -17,9 +17,10 @@ Choices this model fixes (``docs/system.md``):
   densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`).
 * While a track exists (tracking or coasting) the ROI is centred on the prediction, of side
   ``wing + 2·margin + 1`` (predicted wingspan rounded to pixels), and the gate is the ROI. While
-  acquiring, the ROI is centred on the previous frame's selected blob (the largest one that fits a
-  ``blob_max`` square, of at least ``blob_min`` pixels), of side ``blob width + 2·margin + 1``; no
-  blob, no ROI. Sides are cut to the build's maximum ROI.
+  acquiring, the ROI is centred on the previous frame's selected blob (among those that fit a
+  ``blob_max`` square, of at least ``blob_min`` pixels: the one of the highest peak local-contrast
+  score, then the largest; without the local contrast, the largest), of side
+  ``blob width + 2·margin + 1``; no blob, no ROI. Sides are cut to the build's maximum ROI.
 * A track is confirmed once ``confirm_n`` of the last ``confirm_m`` frames (this one included)
   had a measurement, and stays confirmed until it is lost. A frame is a detection when it has a
   measurement and its track is confirmed.
@@ -34,7 +35,7 @@ from . import _check
 from .blobs import fast_gated_candidate, fast_sky_limit, gated_candidate, sky_limit
 from .centroid import EMPTY, Moments
 from .confirm import Confirmation
-from .contrast import contrast, fast_contrast
+from .contrast import contrast_and_score, fast_contrast_and_score
 from .gray import fast_gray, gray
 from .kalman import F_POS, Kalman, Params, Status as TrackStatus
 from .recall import MAX_PASSES
@@ -65,13 +66,14 @@ class Stages(NamedTuple):
     sky_limit : callable
         (binary image, density) → row.
     gate : callable
-        (binary image, gate, max_side, min_count) → (moments of the gated image, the selected
-        blob's moments or None).
+        (binary image, gate, max_side, min_count, score image or None) → (moments of the gated
+        image, the selected blob's moments or None).
     segment : callable
         (gray ROI, binary ROI, k, c, max_passes) → :class:`~lanner.golden.segment.Segmentation`.
     contrast : callable
-        (gray image, s, d, c_l, polarity) → binary image: the local-contrast marks
-        (:mod:`~lanner.golden.contrast`), ORed into the global threshold's.
+        (gray image, s, d, c_l, polarity) → (binary image, score image): the local-contrast
+        marks (:mod:`~lanner.golden.contrast`), ORed into the global threshold's, and the
+        scores whose peaks rank the blobs.
     """
     gray: Callable
     threshold: Callable
@@ -81,9 +83,10 @@ class Stages(NamedTuple):
     contrast: Callable
 
 
-REFERENCE = Stages(gray, adaptive_threshold, sky_limit, gated_candidate, segment, contrast)
+REFERENCE = Stages(gray, adaptive_threshold, sky_limit, gated_candidate, segment,
+                   contrast_and_score)
 FAST = Stages(fast_gray, fast_adaptive_threshold, fast_sky_limit, fast_gated_candidate,
-              fast_segment, fast_contrast)
+              fast_segment, fast_contrast_and_score)
 
 
 class Status(enum.IntEnum):
@@ -256,12 +259,14 @@ class System:
         gate = tuple(window) if self.tracking else (0, 0, width, sky)
 
         binary = stages.threshold(image, cfg.k_g, cfg.c_g, cfg.polarity)
+        score = None
         if cfg.polarity_l:
-            binary |= stages.contrast(image, CONTRAST_CELL, CONTRAST_DISTANCE, cfg.c_l,
-                                      cfg.polarity_l)
+            marks, score = stages.contrast(image, CONTRAST_CELL, CONTRAST_DISTANCE, cfg.c_l,
+                                           cfg.polarity_l)
+            binary |= marks
         if cfg.sky_density:
             self.sky_estimate = stages.sky_limit(binary, cfg.sky_density)
-        moments, blob = stages.gate(binary, gate, cfg.blob_max, cfg.blob_min)
+        moments, blob = stages.gate(binary, gate, cfg.blob_max, cfg.blob_min, score)
         gray_roi, stored = capture(image, window, self.max_roi)
         marker_roi, _ = capture(binary, window, self.max_roi)
 

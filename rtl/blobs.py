@@ -5,7 +5,9 @@ image. A run detector cuts each line of the gated binary stream into runs of set
 queues them; a labeller joins each run to the runs of the line above it touches (8-connected)
 through a union-find table of open blobs, and at each line's end completes the blobs no run
 continued, keeping the best candidate by :func:`lanner.golden.blobs.select`'s total order.
-Only that candidate leaves the kernel: its choice does not depend on completion order.
+Only that candidate leaves the kernel: its choice does not depend on completion order. With
+``score_bits``, each pixel brings a score and each blob keeps its peak, the highest peak being
+the first key of the order (:func:`lanner.golden.blobs.select` with ``Scored`` blobs).
 
 Sizes (``docs/system.md``): a line holds at most ``(max_width + 1) // 2`` runs, and a label is
 alive only while a run of this line or the line above refers to it, so ``max_width + 1`` labels
@@ -64,9 +66,11 @@ def _merge(m, target, a, b):
     ]
 
 
-def _better(a, b):
-    """``a`` comes before ``b`` in :func:`lanner.golden.blobs.select`'s order (largest first)."""
-    keys = [(a.count, b.count, True), (a.ymin, b.ymin, False), (a.xmin, b.xmin, False),
+def _better(a, b, peaks=()):
+    """``a`` comes before ``b`` in :func:`lanner.golden.blobs.select`'s order (the highest peak,
+    ``peaks`` = (a's, b's) when the blobs have scores, then the largest)."""
+    keys = [(*peaks, True)] if peaks else []
+    keys += [(a.count, b.count, True), (a.ymin, b.ymin, False), (a.xmin, b.xmin, False),
             (a.ymax, b.ymax, False), (a.xmax, b.xmax, False), (a.sum_y, b.sum_y, False),
             (a.sum_x, b.sum_x, False)]
     result = C(0)
@@ -88,14 +92,16 @@ class Blobs(wiring.Component):
         Largest frame accepted.
     queue : int
         Runs the detector may queue ahead of the labeller.
+    score_bits : int
+        Bits of each pixel's score above its mark (0: no scores, every peak 0).
     well_formed : bool
         The input is well-formed by construction (inside the top): the malformed-frame checks
         are left out (:class:`~lanner.rtl.frame.FramePosition`).
 
     Members
     -------
-    i : ``In(stream.Signature(pixel_layout(1)))``
-        Binary pixels.
+    i : ``In(stream.Signature(pixel_layout(1 + score_bits)))``
+        Binary pixels (bit 0), each with its score above.
     o : ``Out(stream.Signature(moments_layout(max_width, max_height)))``
         One record per frame, after its last pixel.
     gate : ``In(gate_layout(max_width, max_height))``
@@ -110,13 +116,17 @@ class Blobs(wiring.Component):
         Pulse: one cycle for each malformed frame.
     """
 
-    def __init__(self, *, max_width=4096, max_height=4096, queue=16, well_formed=False):
+    def __init__(self, *, max_width=4096, max_height=4096, queue=16, score_bits=0,
+                 well_formed=False):
         self._well_formed = well_formed
         self._max_width = check_max_width(max_width, 1)
         self._max_height = check_positive(max_height, "Maximum height")
         self._queue = check_positive(queue, "Queue depth")
+        if not isinstance(score_bits, int) or isinstance(score_bits, bool) or score_bits < 0:
+            raise ValueError(f"Score width must be a non-negative integer, not {score_bits!r}")
+        self._score_bits = score_bits
         super().__init__({
-            "i": In(stream.Signature(pixel_layout(1))),
+            "i": In(stream.Signature(pixel_layout(1 + score_bits))),
             "o": Out(stream.Signature(moments_layout(max_width, max_height))),
             "gate": In(gate_layout(max_width, max_height)),
             "gate_en": In(1),
@@ -135,12 +145,15 @@ class Blobs(wiring.Component):
         label = unsigned(ceil_log2(labels))
         max_runs = (width + 1) // 2
         run_layout = data.StructLayout({"start": column, "stop": column, "label": label})
+        scored = self._score_bits > 0
+        peak = {"peak": unsigned(self._score_bits)} if scored else {}
         # A root's entry was last written on the line whose end is checked or the one before,
         # so the line's parity tells them apart (a table of 126 bits fits one EBR fewer).
-        entry_layout = data.StructLayout({"moments": moments, "parent": label, "line": 1})
+        entry_layout = data.StructLayout({"moments": moments, "parent": label, "line": 1, **peak})
         event_layout = data.StructLayout({
             "first": 1, "run": 1, "start": column, "stop": column, "eol": 1, "eof": 1,
-            "y": line, "max_side": 8, "min_count": 16})     # the last two: the frame's, at sof
+            "y": line, "max_side": 8, "min_count": 16,      # these two: the frame's, at sof
+            **peak})                                        # the run's
 
         # --- Run detector: one pixel per clock into the event queue -----------------------------
         i = self.i
@@ -169,6 +182,7 @@ class Blobs(wiring.Component):
         pixel = i.p.data[0] & (~cur_gate_en | inside)
         in_run = Signal()
         run_start = Signal(column)
+        run_peak = Signal(self._score_bits)     # of the run so far
         fresh = Signal()            # no event of this frame queued yet
         was_in_run = in_run & ~start_frame
         event = Signal(event_layout)
@@ -185,6 +199,14 @@ class Blobs(wiring.Component):
             events.w_data.eq(event),
             events.w_en.eq(position.ok & (i.p.eol | (~pixel & was_in_run))),
         ]
+        if scored:
+            # The run's peak with this pixel in it (a run's event comes at its first clear
+            # pixel, or at its line's end with its last pixel).
+            score = i.p.data[0][1:]
+            peak_now = Mux(was_in_run & (run_peak > score), run_peak, score)
+            m.d.comb += event.peak.eq(Mux(pixel, peak_now, run_peak))
+            with m.If(position.ok & pixel):
+                m.d.sync += run_peak.eq(peak_now)
         with m.If(start_frame):
             m.d.sync += fresh.eq(1)
         with m.If(events.w_en):
@@ -216,6 +238,7 @@ class Blobs(wiring.Component):
         k = Signal(run_index)
         fresh_label = Signal(label)            # labels never taken yet start here
         acc = Signal(moments)
+        acc_peak = Signal(self._score_bits)
         root = Signal(label)
         have_root = Signal()
         find = Signal(label)
@@ -223,12 +246,16 @@ class Blobs(wiring.Component):
         mark = Signal(line)                     # the line whose end is being processed
         flushed = Signal()
         best = Signal(moments)
+        best_peak = Signal(self._score_bits)
         completed = Signal(moments)             # a finished blob, to JUDGE
+        completed_peak = Signal(self._score_bits)
         limits = Signal(event_layout)           # `max_side`, `min_count` of this frame
         run = runs_r.data
         found = table_r.data
         joined = Signal(moments)
         _merge(m, joined, acc, found.moments)
+        found_peak = found.peak if scored else C(0, 0)
+        joined_peak = Mux(found_peak > acc_peak, found_peak, acc_peak)
         fixing = Signal(run_layout)             # the run of this line being fixed up
 
         def base(which):
@@ -243,7 +270,8 @@ class Blobs(wiring.Component):
                     with m.If(new.first):
                         m.d.comb += clear.eq(1)
                         m.d.sync += [limits.eq(new), bank.eq(0), above.eq(0), here.eq(0), j.eq(0),
-                                     fresh_label.eq(0), best.eq(0), flushed.eq(0)]
+                                     fresh_label.eq(0), best.eq(0), best_peak.eq(0),
+                                     flushed.eq(0)]
                     with m.If(new.run):
                         m.next = _State.SKIP_READ
                     with m.Else():
@@ -257,6 +285,7 @@ class Blobs(wiring.Component):
                         acc.sum_y.eq(count * new.y),
                         acc.xmin.eq(new.start), acc.xmax.eq(new.stop - 1),
                         acc.ymin.eq(new.y), acc.ymax.eq(new.y),
+                        acc_peak.eq(new.peak if scored else 0),
                         have_root.eq(0),
                     ]
 
@@ -294,14 +323,14 @@ class Blobs(wiring.Component):
                     m.next = _State.FIND
                 with m.Elif(ret == _Return.MERGE):
                     with m.If(~have_root | (find != root)):
-                        m.d.sync += acc.eq(joined)
+                        m.d.sync += [acc.eq(joined), acc_peak.eq(joined_peak)]
                     with m.If(~have_root):
                         m.d.sync += [root.eq(find), have_root.eq(1)]
                     with m.Elif(find != root):
                         # The other blob joins ours; its label forwards until this line ends.
                         m.d.comb += [
                             table_w.addr.eq(find), table_w.en.eq(1),
-                            table_w.data.eq(Cat(found.moments, root, found.line)),
+                            table_w.data.eq(Cat(found.moments, root, found.line, found_peak)),
                             merged.w_en.eq(1), merged.w_data.eq(find),
                         ]
                     m.next = _State.SCAN_READ
@@ -309,10 +338,11 @@ class Blobs(wiring.Component):
                     with m.If(found.line != mark[0]):
                         # No run of this line continued the blob: it is complete.
                         fm = found.moments
-                        m.d.sync += completed.eq(fm)
+                        m.d.sync += [completed.eq(fm), completed_peak.eq(found_peak)]
                         m.d.comb += [
                             table_w.addr.eq(find), table_w.en.eq(1),
-                            table_w.data.eq(Cat(fm, find, mark[0])),  # reported: not again
+                            # Reported: not again.
+                            table_w.data.eq(Cat(fm, find, mark[0], found_peak)),
                             free.w_en.eq(1), free.w_data.eq(find),
                         ]
                         m.next = _State.JUDGE
@@ -339,7 +369,7 @@ class Blobs(wiring.Component):
                             m.d.sync += fresh_label.eq(fresh_label + 1)
                     m.d.comb += [
                         table_w.addr.eq(label_now), table_w.en.eq(1),
-                        table_w.data.eq(Cat(acc, label_now, ev.y[0])),
+                        table_w.data.eq(Cat(acc, label_now, ev.y[0], acc_peak)),
                         runs_w.addr.eq(base(~bank) + here), runs_w.en.eq(1),
                         runs_w.data.eq(Cat(ev.start, ev.stop, label_now)),
                     ]
@@ -356,8 +386,9 @@ class Blobs(wiring.Component):
                 candidate = ((completed.count >= limits.min_count)
                              & (completed.xmax - completed.xmin < limits.max_side)
                              & (completed.ymax - completed.ymin < limits.max_side))
-                with m.If(candidate & ((best.count == 0) | _better(completed, best))):
-                    m.d.sync += best.eq(completed)
+                peaks = (completed_peak, best_peak) if scored else ()
+                with m.If(candidate & ((best.count == 0) | _better(completed, best, peaks))):
+                    m.d.sync += [best.eq(completed), best_peak.eq(completed_peak)]
                 m.next = _State.COMPLETE_READ
 
             # Line end, 1: the blobs of the runs above that no run of this line continued.

@@ -22,12 +22,13 @@ EMPTY = dict.fromkeys(golden.Moments._fields, 0)
 CHECKS = [(1, False), (2, False), (3, False), (2, True)]
 
 
-def expected(frame, gate, max_side, min_count):
-    best = select(blobs(gated(frame, gate)), max_side, min_count)
+def expected(frame, gate, max_side, min_count, score=None):
+    best = select(blobs(gated(frame, gate), score), max_side, min_count)
     return best._asdict() if best else EMPTY
 
 
-def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=False):
+def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=False,
+        scores=None, score_bits=0):
     def setup(ctx, dut, n):
         ctx.set(dut.gate_en, gates[n] is not None)
         ctx.set(dut.gate.as_value(), pack(gate_layout(max_width, max_height),
@@ -35,10 +36,13 @@ def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=Fa
         ctx.set(dut.max_side, params[n][0])
         ctx.set(dut.min_count, params[n][1])
 
+    pixels = [f.astype(int) for f in frames]
+    if scores is not None:
+        pixels = [p | s.astype(int) << 1 for p, s in zip(pixels, scores)]
     return run_record_kernel(
         lambda: Blobs(max_width=max_width, max_height=max_height, queue=4,
-                      well_formed=well_formed),
-        [f.astype(int) for f in frames], in_layout=pixel_layout(1),
+                      score_bits=score_bits, well_formed=well_formed),
+        pixels, in_layout=pixel_layout(1 + score_bits),
         out_layout=moments_layout(max_width, max_height), seed=seed,
         gaps=seed_gaps(seed, full_rate=True), setup=setup, idle_limit=20_000)
 
@@ -94,6 +98,30 @@ def test_blobs_random(seed):
     params[5] = (96, 1)
     records = run(frames, gates, params, seed=seed)
     check_records([expected(f, g, *p) for f, g, p in zip(frames, gates, params)], records)
+
+
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
+def test_blobs_scored(seed, well_formed):
+    """With scores (the top's build, 8 bits), the highest peak wins, then the largest: scores
+    of few levels, so that peaks tie and the count decides, and of all 256; merges (U, W,
+    spiral, comb) whose peak sits in a branch that joins late; the peak at a run's first pixel,
+    its last and at a line's end; gates that cut a blob's peak off."""
+    rng = np.random.default_rng(seed)
+    frames = shapes() + [rng.random(s) < rng.choice([0.1, 0.3, 0.5])
+                         for s in [(9, 13), (23, 31), (64, 64), (5, 64), (1, 17)]]
+    levels = [3, 256]
+    scores = [rng.integers(0, levels[n % 2], f.shape).astype(np.uint8) for n, f in
+              enumerate(frames)]
+    gates = [None, (1, 0, 12, 4), None] * 6
+    gates = gates[:len(frames)]
+    params = [(96, 1)] * len(frames)
+    params[-3] = (12, 2)
+    records = run(frames, gates, params, seed=seed, well_formed=well_formed, scores=scores,
+                  score_bits=8)
+    want = [expected(f, g, *p, s) for f, g, p, s in zip(frames, gates, params, scores)]
+    # The peaks decide somewhere: without them another blob would win.
+    assert any(w != expected(f, g, *p) for w, f, g, p in zip(want, frames, gates, params))
+    check_records(want, records)
 
 
 def test_blobs_limits_at_their_bounds():

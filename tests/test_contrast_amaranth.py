@@ -5,7 +5,7 @@ near ties of the comparisons, the runtime threshold and polarity."""
 import numpy as np
 import pytest
 
-from lanner.golden.contrast import contrast
+from lanner.golden.contrast import contrast, score
 from lanner.golden.threshold import Polarity
 from lanner.rtl.contrast import LocalContrast
 from lanner.rtl.stream import pixel_layout
@@ -29,7 +29,7 @@ def frames_for(rng, lanes, s=3):
 
 
 def run(frames, s, d, c_l, polarity, seed, lanes, tmp_path, expected=None, max_width=64,
-        well_formed=False, marked=False):
+        well_formed=False, marked=False, scored=False):
     if expected is None:
         expected = [contrast(f, s, d, c_l, polarity).astype(int) for f in frames]
 
@@ -39,9 +39,9 @@ def run(frames, s, d, c_l, polarity, seed, lanes, tmp_path, expected=None, max_w
 
     check_stream_kernel(
         lambda: LocalContrast(max_width=max_width, s=s, d=d, lanes=lanes, marked=marked,
-                              well_formed=well_formed),
+                              scored=scored, well_formed=well_formed),
         frames, expected, lanes=lanes, in_layout=pixel_layout(9 if marked else 8, lanes),
-        out_layout=pixel_layout(9 if marked else 1, lanes),
+        out_layout=pixel_layout((9 if marked else 1) + 8 * scored, lanes),
         seed=seed, gaps=seed_gaps(seed), setup=setup, vcd=tmp_path / "contrast.vcd",
         idle_limit=4000)
 
@@ -77,6 +77,31 @@ def test_contrast_amaranth_marked(lanes, seed, well_formed, tmp_path):
                 for f, m in zip(frames, marks)]
     run(inputs, 3, 3, 6, polarity, seed, lanes, tmp_path, expected, well_formed=well_formed,
         marked=True)
+
+
+@pytest.mark.parametrize("lanes, s, d, polarity, seed, well_formed", [
+    (1, 3, 3, Polarity.BOTH, 1, True), (1, 3, 3, Polarity.DARK, 2, False),
+    (1, 1, 2, Polarity.BRIGHT, 3, False), (1, 5, 1, 0, 1, False),
+    (2, 3, 3, Polarity.BOTH, 2, False), (4, 3, 2, Polarity.BRIGHT, 3, True)])
+def test_contrast_amaranth_scored(lanes, s, d, polarity, seed, well_formed, tmp_path):
+    """``scored`` (the top: ``marked`` too): each pixel's score in bits 9 to 16, above its mark
+    and gray value; frames with strong dots so that scores saturate at 255 too, polarity 0
+    scores 0."""
+    rng = np.random.default_rng(seed)
+    frames = frames_for(rng, lanes, s)
+    dots = np.full((20, 16), 255, np.uint8)       # s×s black squares: scores of 255 from s = 3
+    for y, x in zip(range(0, dots.shape[0], 2 * d + s), range(1, dots.shape[1], 3)):
+        dots[y:y + s, x:x + s] = 0
+    frames += [dots, 255 - dots]
+    marks = [rng.random(f.shape) < 0.2 for f in frames]
+    inputs = [m | f.astype(int) << 1 for f, m in zip(frames, marks)]
+    expected = [m | (contrast(f, s, d, 4, polarity) if polarity else 0) | f.astype(int) << 1
+                | (score(f, s, d, polarity).astype(int) << 9 if polarity else 0)
+                for f, m in zip(frames, marks)]
+    assert any((e >> 9 == 0).any() for e in expected)
+    assert any((e >> 9 == 255).any() for e in expected) == (s > 1 and polarity != 0)
+    run(inputs, s, d, 4, polarity, seed, lanes, tmp_path, expected, well_formed=well_formed,
+        marked=True, scored=True)
 
 
 @pytest.mark.parametrize("lanes, s, d, seed", [(1, 3, 3, 1), (1, 1, 1, 2), (1, 5, 4, 3),
