@@ -3,9 +3,9 @@ simulator set-up every Amaranth test uses.
 
 The same beats, the same checker and the same gap table (:mod:`lanner.sim.frames`) as the cocotb
 drivers, for fast in-process tests of a kernel. A kernel with one input and one output stream
-needs only :func:`check_stream_kernel` (beats) or :func:`run_record_kernel` (a record per frame);
-several streams, :func:`simulate_ports`; anything else, :func:`run_simulation` with testbenches
-of its own and :func:`waveform_on_failure`.
+needs only :func:`check_stream_kernel` (beats) or :func:`check_record_kernel` (a record per
+frame); several streams, :func:`simulate_ports`; anything else, :func:`run_simulation` with
+testbenches of its own; each of them with :func:`waveform_on_failure` around its check.
 """
 
 from amaranth.hdl import Value
@@ -14,7 +14,7 @@ from amaranth.sim import Simulator
 from .frames import pack, unpack
 
 __all__ = ["run_simulation", "waveform_on_failure", "send", "receive", "simulate_ports",
-           "run_stream_kernel", "run_record_kernel", "check_stream_kernel"]
+           "run_stream_kernel", "run_record_kernel", "check_stream_kernel", "check_record_kernel"]
 
 
 def run_simulation(dut, *testbenches, background=(), clocks=None, vcd=None):
@@ -161,10 +161,11 @@ def run_stream_kernel(make_dut, beats, *, in_layout, out_layout, count, seed, ga
 
 
 def run_record_kernel(make_dut, frames, *, lanes=1, in_layout, out_layout, seed, gaps=(0.0, 0.0),
-                      setup=None, idle_limit=10_000):
+                      setup=None, idle_limit=10_000, vcd=None):
     """Simulate a kernel that emits one record per frame; return the records (dicts).
 
-    ``setup(ctx, dut, n)`` drives the runtime inputs for frame ``n`` before it is sent.
+    ``setup(ctx, dut, n)`` drives the runtime inputs for frame ``n`` before it is sent, and
+    ``vcd`` (a path) records a waveform.
     """
     import random
 
@@ -184,7 +185,7 @@ def run_record_kernel(make_dut, frames, *, lanes=1, in_layout, out_layout, seed,
         records.extend(await receive(ctx, dut.o, out_layout, len(frames), random.Random(seed + 1000),
                                      gaps[1], idle_limit))
 
-    run_simulation(dut, sink, background=[source])
+    run_simulation(dut, sink, background=[source], vcd=vcd)
     return records
 
 
@@ -201,6 +202,19 @@ def check_stream_kernel(make_dut, frames, expected, *, vcd, lanes=1, **kwargs):
     waveform_on_failure(lambda path: run_stream_kernel(make_dut, beats, count=count, vcd=path,
                                                        **kwargs),
                         vcd, check=lambda received: check_beats(expected, received, lanes))
+
+
+def check_record_kernel(make_dut, frames, expected, *, vcd, **kwargs):
+    """Run frames through a kernel that emits a record per frame and compare its records with
+    ``expected`` (dicts), field by field.
+
+    On a mismatch the same run is repeated with a waveform written to ``vcd``, and the
+    :class:`~lanner.sim.frames.FrameMismatch` names the frame, the field and the waveform.
+    """
+    from .frames import check_records
+
+    waveform_on_failure(lambda path: run_record_kernel(make_dut, frames, vcd=path, **kwargs),
+                        vcd, check=lambda records: check_records(expected, records))
 
 
 def simulate_ports(dut, inputs, outputs, *, seed=0, gaps=(0.0, 0.0), setup=None,

@@ -5,6 +5,7 @@
 import numpy as np
 import pytest
 from amaranth.hdl import unsigned
+from amaranth.lib import data
 
 from lanner import golden
 from lanner.golden.blobs import blobs, select, sky_limit
@@ -12,9 +13,10 @@ from lanner.golden.centroid import gated
 from lanner.rtl.blobs import Blobs, SkyLimit
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.amaranth_stream import run_record_kernel
-from lanner.sim.frames import check_records, pack, seed_gaps
+from lanner.sim.amaranth_stream import check_record_kernel
+from lanner.sim.frames import pack, seed_gaps
 from blob_cases import TIE_BREAKS, tie_break_frame
+from mismatch import fails_at
 
 EMPTY = dict.fromkeys(golden.Moments._fields, 0)
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
@@ -27,7 +29,13 @@ def expected(frame, gate, max_side, min_count):
     return best._asdict() if best else EMPTY
 
 
-def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=False):
+def run(frames, gates, params, seed, tmp_path, want=None, max_width=64, max_height=64,
+        well_formed=False):
+    """The frames through Blobs, each with its gate and (max_side, min_count), against ``want``
+    (by default golden's)."""
+    if want is None:
+        want = [expected(f, g, *p) for f, g, p in zip(frames, gates, params)]
+
     def setup(ctx, dut, n):
         ctx.set(dut.gate_en, gates[n] is not None)
         ctx.set(dut.gate.as_value(), pack(gate_layout(max_width, max_height),
@@ -35,12 +43,13 @@ def run(frames, gates, params, seed, max_width=64, max_height=64, well_formed=Fa
         ctx.set(dut.max_side, params[n][0])
         ctx.set(dut.min_count, params[n][1])
 
-    return run_record_kernel(
+    check_record_kernel(
         lambda: Blobs(max_width=max_width, max_height=max_height, queue=4,
                       well_formed=well_formed),
-        [f.astype(int) for f in frames], in_layout=pixel_layout(1),
+        [f.astype(int) for f in frames], want, in_layout=pixel_layout(1),
         out_layout=moments_layout(max_width, max_height), seed=seed,
-        gaps=seed_gaps(seed, full_rate=True), setup=setup, idle_limit=20_000)
+        gaps=seed_gaps(seed, full_rate=True), setup=setup, idle_limit=20_000,
+        vcd=tmp_path / "blobs.vcd")
 
 
 def shapes():
@@ -67,36 +76,32 @@ def shapes():
 
 
 @pytest.mark.parametrize("well_formed", [False, True])
-def test_blobs_named_shapes(well_formed):
+def test_blobs_named_shapes(well_formed, tmp_path):
     frames = shapes()
-    gates = [None] * len(frames)
-    params = [(96, 1)] * len(frames)
-    records = run(frames, gates, params, seed=1, well_formed=well_formed)
-    check_records([expected(f, None, 96, 1) for f in frames], records)
+    run(frames, [None] * len(frames), [(96, 1)] * len(frames), 1, tmp_path,
+        well_formed=well_formed)
 
 
 @pytest.mark.parametrize("seed", [1, 2])
-def test_blobs_tie_breaks(seed):
+def test_blobs_tie_breaks(seed, tmp_path):
     """Blobs equal in the key fields before one and different in it, one field after another
     (``blob_cases.py``): the gateware's order picks golden's winner."""
     frames = [tie_break_frame(name)[0] for name in TIE_BREAKS]
-    records = run(frames, [None] * len(frames), [(96, 1)] * len(frames), seed=seed)
-    check_records([expected(f, None, 96, 1) for f in frames], records)
+    run(frames, [None] * len(frames), [(96, 1)] * len(frames), seed, tmp_path)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_blobs_random(seed):
+def test_blobs_random(seed, tmp_path):
     rng = np.random.default_rng(seed)
     sizes = [(1, 1), (1, 17), (17, 1), (9, 13), (23, 31), (64, 64), (5, 64)]
     frames = [rng.random(s) < rng.choice([0.05, 0.2, 0.45, 0.6]) for s in sizes]
     gates = [None, (2, 0, 9, 1), None, (-3, 2, 8, 50), None, (5, 7, 40, 30), (0, 0, 64, 3)]
     params = [(int(rng.integers(1, 12)), int(rng.integers(1, 6))) for _ in sizes]
     params[5] = (96, 1)
-    records = run(frames, gates, params, seed=seed)
-    check_records([expected(f, g, *p) for f, g, p in zip(frames, gates, params)], records)
+    run(frames, gates, params, seed, tmp_path)
 
 
-def test_blobs_limits_at_their_bounds():
+def test_blobs_limits_at_their_bounds(tmp_path):
     """A blob of exactly blob_min pixels, or exactly blob_max wide or tall, is a candidate; one
     pixel beyond is not."""
     def bar(length, wide=True):
@@ -108,23 +113,29 @@ def test_blobs_limits_at_their_bounds():
         return frame
     frames = [bar(4), bar(3), bar(8), bar(9), bar(8, False), bar(9, False)]
     params = [(96, 4), (96, 4), (8, 1), (8, 1), (8, 1), (8, 1)]
-    records = run(frames, [None] * len(frames), params, seed=2)
     want = [expected(f, None, *p) for f, p in zip(frames, params)]
     assert [w["count"] for w in want] == [4, 0, 8, 0, 8, 0]
-    check_records(want, records)
+    run(frames, [None] * len(frames), params, 2, tmp_path, want)
 
 
-def test_blobs_gate_edges():
+def test_blobs_gate_edges(tmp_path):
     """A full frame under gates inside it: the one blob is the gate's area, so an edge off by
     one changes it."""
     gates = [(2, 3, 5, 4), (0, 0, 1, 1), (11, 8, 1, 1), (-1, -1, 3, 3), (4, 1, 7, 8)]
     frames = [np.ones((9, 12), bool)] * len(gates)
-    records = run(frames, gates, [(96, 1)] * len(gates), seed=3)
-    check_records([expected(f, g, 96, 1) for f, g in zip(frames, gates)], records)
+    run(frames, gates, [(96, 1)] * len(gates), 3, tmp_path)
+
+
+def test_blobs_amaranth_wrong_expectation_fails(tmp_path):
+    frames = shapes()[:3]
+    want = [expected(f, None, 96, 1) for f in frames]
+    want[1]["sum_y"] += 1
+    with fails_at("frame 1, record field sum_y: expected", tmp_path / "blobs.vcd"):
+        run(frames, [None] * len(frames), [(96, 1)] * len(frames), 1, tmp_path, want)
 
 
 @pytest.mark.parametrize("seed, well_formed", CHECKS)
-def test_sky_limit(seed, well_formed):
+def test_sky_limit(seed, well_formed, tmp_path):
     rng = np.random.default_rng(seed)
     sizes = [(1, 1), (7, 20), (20, 7), (13, 33), (1, 40), (30, 64)]
     frames = []
@@ -142,9 +153,11 @@ def test_sky_limit(seed, well_formed):
     def setup(ctx, dut, n):
         ctx.set(dut.density, densities[n])
 
-    records = run_record_kernel(
+    # The limit as a record of one field, as the cocotb testbench reads it.
+    check_record_kernel(
         lambda: SkyLimit(max_width=64, max_height=64, well_formed=well_formed),
         [f.astype(int) for f in frames],
-        in_layout=pixel_layout(1), out_layout=unsigned(7), seed=seed,
-        gaps=seed_gaps(seed, full_rate=True), setup=setup)
-    assert records == [sky_limit(f, d) if d else f.shape[0] for f, d in zip(frames, densities)]
+        [{"limit": sky_limit(f, d) if d else f.shape[0]} for f, d in zip(frames, densities)],
+        in_layout=pixel_layout(1), out_layout=data.StructLayout({"limit": unsigned(7)}),
+        seed=seed, gaps=seed_gaps(seed, full_rate=True), setup=setup,
+        vcd=tmp_path / "sky_limit.vcd")
