@@ -12,8 +12,9 @@ from lanner.rtl.centroid import moments_layout
 from lanner.rtl.recall import status_layout
 from lanner.rtl.segment import RoiSegment
 from lanner.rtl.stream import pixel_layout
-from lanner.sim.amaranth_stream import simulate_ports
+from lanner.sim.amaranth_stream import simulate_ports, waveform_on_failure
 from lanner.sim.frames import check_beats, check_records, frame_beats, seed_gaps
+from mismatch import fails_at
 
 MAX_ROI = 48
 
@@ -39,19 +40,22 @@ def synthetic_roi(rng, rows, cols):
     return gray, marker
 
 
-def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=True,
-        well_formed=False):
-    """The cases through a RoiSegment, checked against golden. Not standalone (the top's), it
-    takes the ROI thresholds' mask instead of the gray ROI and gives no moments."""
+def run(cases, k, c, seed, tmp_path, *, results=None, max_passes=golden.recall.__defaults__[0],
+        standalone=True, well_formed=False):
+    """The cases through a RoiSegment, checked against ``results`` (by default golden's), with
+    a waveform on a mismatch. Not standalone (the top's), it takes the ROI thresholds' mask
+    instead of the gray ROI and gives no moments."""
+    if results is None:
+        results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
     pixels = sum(gray.size for gray, _ in cases)
     markers = [b for _, mk in cases for b in frame_beats(mk.astype(int))]
     outputs = {"silhouette": (pixel_layout(1), pixels), "status": (status_layout, len(cases))}
     if standalone:
-        dut = RoiSegment(k=k, max_roi=MAX_ROI, well_formed=well_formed)
+        build = {"k": k}
         first = {"gray": (pixel_layout(8), [b for g, _ in cases for b in frame_beats(g)])}
         outputs["moments"] = (moments_layout(MAX_ROI, MAX_ROI), len(cases))
     else:
-        dut = RoiSegment(max_roi=MAX_ROI, standalone=False, well_formed=well_formed)
+        build = {"standalone": False}
         masks = [golden.adaptive_threshold(g, k, c, golden.Polarity.BOTH).astype(int)
                  for g, _ in cases]
         first = {"mask": (pixel_layout(1), [b for mask in masks for b in frame_beats(mask)])}
@@ -61,15 +65,20 @@ def run(cases, k, c, seed, max_passes=golden.recall.__defaults__[0], standalone=
             ctx.set(dut.c, c)
         ctx.set(dut.max_passes, max_passes)
 
-    got = simulate_ports(
-        dut, inputs={**first, "marker": (pixel_layout(1), markers)}, outputs=outputs,
-        seed=seed, gaps=seed_gaps(seed), setup=setup, idle_limit=50_000)
-    results = [segment(g, mk, k, c, max_passes) for g, mk in cases]
-    check_records([{"passes": r.passes, "not_converged": int(not r.converged)} for r in results],
-                  got["status"])
-    if standalone:
-        check_records([r.moments._asdict() for r in results], got["moments"])
-    check_beats([r.silhouette.astype(int) for r in results], got["silhouette"])
+    def simulate(vcd):
+        return simulate_ports(
+            RoiSegment(max_roi=MAX_ROI, well_formed=well_formed, **build),
+            inputs={**first, "marker": (pixel_layout(1), markers)}, outputs=outputs,
+            seed=seed, gaps=seed_gaps(seed), setup=setup, idle_limit=50_000, vcd=vcd)
+
+    def compare(got):
+        check_records([{"passes": r.passes, "not_converged": int(not r.converged)}
+                       for r in results], got["status"])
+        if standalone:
+            check_records([r.moments._asdict() for r in results], got["moments"])
+        check_beats([r.silhouette.astype(int) for r in results], got["silhouette"])
+
+    waveform_on_failure(simulate, tmp_path / "segment.vcd", check=compare)
     return results
 
 
@@ -79,17 +88,26 @@ def cases(seed):
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_segment_amaranth(seed):
-    results = run(cases(seed), k=7, c=8, seed=seed)
+def test_segment_amaranth(seed, tmp_path):
+    results = run(cases(seed), 7, 8, seed, tmp_path)
     assert results[0].moments.count > 0, "the aircraft's silhouette should not be empty"
 
 
 @pytest.mark.parametrize("seed, well_formed", [(4, False), (5, True)])
-def test_segment_amaranth_on_a_thresholded_mask(seed, well_formed):
+def test_segment_amaranth_on_a_thresholded_mask(seed, well_formed, tmp_path):
     """The top's mode: the closing and the recall alone, on the shared threshold's mask; as the
     top builds it, without the malformed-frame checks (docs/malformed.md), for one seed."""
-    results = run(cases(seed), k=7, c=8, seed=seed, standalone=False, well_formed=well_formed)
+    results = run(cases(seed), 7, 8, seed, tmp_path, standalone=False, well_formed=well_formed)
     assert results[0].moments.count > 0
+
+
+def test_segment_amaranth_wrong_expectation_fails(tmp_path):
+    case = synthetic_roi(np.random.default_rng(6), 9, 13)
+    result = segment(*case, 7, 8)
+    silhouette = result.silhouette.copy()
+    silhouette[4, 6] ^= True
+    with fails_at(r"frame 0, row 4, column 6: expected \d, got \d", tmp_path / "segment.vcd"):
+        run([case], 7, 8, 1, tmp_path, results=[result._replace(silhouette=silhouette)])
 
 
 def test_segment_k_only_when_standalone():
