@@ -26,9 +26,11 @@ from amaranth.lib import fifo, stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..golden.build import DEFAULT_BUILD, Build
+from .frames import FrameMismatch
 from .toolchain import cache_root, tool_environ, verilator_root
 
-__all__ = ["FastModel", "ModelError", "build_library", "is_built", "first_difference"]
+__all__ = ["FastModel", "ModelError", "build_library", "is_built", "first_difference",
+           "check_device_bytes"]
 
 NAME = "lanner_top"
 MAX_CYCLES_PER_BYTE = 200_000       # more without taking a byte: the model hung
@@ -381,3 +383,17 @@ def first_difference(expected, got):
                             f"{getattr(x, field)}, got {getattr(y, field)}")
         return f"{where}: expected {mine.hex()}, got {theirs.hex()}"
     return f"{len(want)} records expected, more received"
+
+
+def check_device_bytes(expected, got):
+    """Compare a device's record bytes with the expected ones (a golden device's).
+
+    Raises
+    ------
+    FrameMismatch
+        Naming the :func:`first_difference`: the record, and the frame and the field of a
+        result, or the count of records.
+    """
+    difference = first_difference(expected, got)
+    if difference is not None:
+        raise FrameMismatch(difference)
