@@ -710,13 +710,15 @@ def _reset_timers(scale):
         yield
 
 
-def simulate(design, bus, scenario, *, reset_scale=RESET_SCALE, seed=0, gap=0.05, waveform=None):
+def simulate(design, bus, scenario, *, reset_scale=RESET_SCALE, seed=0, gap=0.05, waveform=None,
+             check=None):
     """Run ``scenario(host)`` (a coroutine function taking a :class:`UtmiHost`) against
-    ``design``, whose USB device is on ``bus``; return what it returns.
+    ``design``, whose USB device is on ``bus``; return what it returns, or what
+    ``check(returned)`` (optional, raising an :class:`AssertionError` on a mismatch) returns.
 
     ``usb`` and the core's ``sync`` both run at 60 MHz, as on the Cynthion. With ``waveform`` (a
-    path), a failure (:class:`AssertionError`, which :class:`UsbError` is) runs the scenario
-    again recording a waveform there, and the error names it.
+    path), a failure (:class:`AssertionError`, which :class:`UsbError` is) of the scenario or
+    of ``check`` runs the scenario again recording a waveform there, and the error names it.
     """
     def run(vcd):
         with warnings.catch_warnings(), _reset_timers(reset_scale):
@@ -732,4 +734,4 @@ def simulate(design, bus, scenario, *, reset_scale=RESET_SCALE, seed=0, gap=0.05
                        vcd=vcd)
         return outcome[0]
 
-    return waveform_on_failure(run, waveform)
+    return waveform_on_failure(run, waveform, check)

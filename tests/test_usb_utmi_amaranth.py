@@ -17,7 +17,7 @@ from lanner.golden.protocol import config_packet, frame_packet, info_packet
 from lanner.golden.top import Device
 from lanner.rtl.top import Top
 from lanner.rtl.usb import PID, RX_DEPTH, RX_MORE, UTMI, VID, descriptors
-from lanner.sim.fast import first_difference
+from lanner.sim.fast import check_device_bytes
 from lanner.sim.usb_backend import SimulatedBackend, descriptor_fields
 from lanner.sim.usb_host import (CONFIGURATION, DEVICE, DEVICE_QUALIFIER, STRING,
                                  DescriptorMismatch, UsbError, USBPacketID, data, enumerate_device,
@@ -64,9 +64,11 @@ def bulk_endpoints(enumeration):
     return out_ep, in_ep, enumeration.endpoints[out_ep]
 
 
-def check_session(expected, got):
-    difference = first_difference(expected, got)
-    assert difference is None, f"bulk IN: {difference}"
+def same_records(expected):
+    """The check of the record bytes a scenario reads from bulk IN: ``expected``'s, or a
+    :class:`~lanner.sim.frames.FrameMismatch` naming the first record, frame and field that
+    differ."""
+    return lambda got: check_device_bytes(expected, got)
 
 
 # --- packets -------------------------------------------------------------------------------------
@@ -169,7 +171,7 @@ def test_bulk_session_gives_the_golden_records(board, tmp_path):
         out_ep, in_ep, max_packet = bulk_endpoints(await enumerate_device(host))
         return await host.exchange(out_ep, data, in_ep, len(expected), max_packet)
 
-    check_session(expected, run(board, scenario, tmp_path))
+    run(board, scenario, tmp_path, check=same_records(expected))
 
 
 def packets(data, size):
@@ -212,7 +214,7 @@ def test_toggles_survive_lost_acks_and_clear_halt(board, tmp_path):
         assert host.duplicates == 0
         return got
 
-    check_session(expected, run(board, scenario, tmp_path))
+    run(board, scenario, tmp_path, check=same_records(expected))
 
 
 @pytest.mark.parametrize("board", USB_BOARDS)
@@ -240,7 +242,7 @@ def test_corrupted_packets_are_ignored_and_setup_aborts_a_data_stage(board, tmp_
         assert await host.get_descriptor(DEVICE, 0, 18) == device
         return await host.exchange(out_ep, b"".join(rest), in_ep, len(expected), size)
 
-    check_session(expected, run(board, scenario, tmp_path))
+    run(board, scenario, tmp_path, check=same_records(expected))
 
 
 @pytest.mark.parametrize("board", USB_BOARDS)
@@ -268,7 +270,7 @@ def test_a_new_session_after_an_abandoned_one(board, how, tmp_path):
             await host.set_configuration(enumeration.configuration, enumeration.endpoints)
         return await host.exchange(out_ep, data, in_ep, len(expected), size)
 
-    check_session(expected, run(board, scenario, tmp_path))
+    run(board, scenario, tmp_path, check=same_records(expected))
 
 
 # The boards' own buffers with -m slow: the Cynthion's (the ECPIX-5's 128 KB would take ten
@@ -300,7 +302,7 @@ def test_a_full_out_buffer_naks_until_the_host_reads(board, rx_depth, tmp_path):
 
     kwargs = {} if rx_depth is None else {"rx_depth": rx_depth, "rx_more": 0}
     dut, bus = design(board, **kwargs)
-    check_session(expected, simulate(dut, bus, scenario, waveform=tmp_path / "usb.vcd"))
+    simulate(dut, bus, scenario, waveform=tmp_path / "usb.vcd", check=same_records(expected))
 
 
 @pytest.mark.slow
@@ -318,5 +320,8 @@ def test_at_luna_s_own_reset_timing(board, tmp_path):
         got.append(await host.exchange(out_ep, second, in_ep, len(expected[1]), size))
         return got
 
-    for want, got in zip(expected, run(board, scenario, tmp_path, reset_scale=1)):
-        check_session(want, got)
+    def check(got):
+        for want, have in zip(expected, got):
+            check_device_bytes(want, have)
+
+    run(board, scenario, tmp_path, reset_scale=1, check=check)
