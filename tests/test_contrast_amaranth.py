@@ -10,8 +10,9 @@ from lanner.golden.threshold import Polarity
 from lanner.rtl.contrast import LocalContrast
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import check_stream_kernel
-from lanner.sim.frames import FrameMismatch, seed_gaps
+from lanner.sim.frames import seed_gaps
 from contrast_cases import near_tie_cases, sky_frame
+from mismatch import fails_at
 
 # The default build (3, 3) with every seed, one of them without the malformed-frame checks
 # (the top's build); other geometries with one seed each.
@@ -109,9 +110,8 @@ def test_contrast_amaranth_wrong_expectation_fails(tmp_path):
     frame = sky_frame(np.random.default_rng(7), (9, 11))
     expected = contrast(frame, 3, 3, 2).astype(int)
     expected[5, 2] ^= 1
-    with pytest.raises(FrameMismatch, match=r"frame 0, row 5, column 2: expected \d, got \d"):
+    with fails_at(r"frame 0, row 5, column 2: expected \d, got \d", tmp_path / "contrast.vcd"):
         run([frame], 3, 3, 2, Polarity.BOTH, 1, 1, tmp_path, expected=[expected])
-    assert (tmp_path / "contrast.vcd").stat().st_size > 0
 
 
 @pytest.mark.parametrize("kwargs, message", [

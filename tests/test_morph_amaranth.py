@@ -8,7 +8,8 @@ from lanner import golden
 from lanner.rtl.morph import OPERATIONS, Morph
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import check_stream_kernel
-from lanner.sim.frames import FrameMismatch, seed_gaps
+from lanner.sim.frames import seed_gaps
+from mismatch import fails_at
 
 # The top builds its kernels without the malformed-frame checks (docs/malformed.md): one seed of
 # each case runs that build too, bit-exact on the same well-formed frames.
@@ -40,7 +41,7 @@ def test_morph_amaranth_wrong_expectation_fails(tmp_path):
     frame = np.random.default_rng(7).random((6, 9)) < 0.4
     expected = golden.close(frame).astype(int)
     expected[3, 4] ^= 1
-    with pytest.raises(FrameMismatch, match=r"frame 0, row 3, column 4: expected \d, got \d"):
+    with fails_at(r"frame 0, row 3, column 4: expected \d, got \d", tmp_path / "morph.vcd"):
         run("close", [frame.astype(int)], [expected], 1, 1, tmp_path)
 
 

@@ -11,7 +11,8 @@ from lanner.golden import Polarity, adaptive_threshold
 from lanner.rtl.stream import pixel_layout
 from lanner.rtl.threshold import AdaptiveThreshold, SharedThreshold
 from lanner.sim.amaranth_stream import check_stream_kernel, receive, run_simulation, send
-from lanner.sim.frames import FrameMismatch, check_beats, frame_beats, seed_gaps
+from lanner.sim.frames import check_beats, frame_beats, seed_gaps
+from mismatch import fails_at
 from threshold_cases import near_tie_frames
 
 SEEDS = [1, 2, 3]
@@ -97,9 +98,8 @@ def test_threshold_amaranth_wrong_expectation_fails(tmp_path):
     frame = np.random.default_rng(7).integers(0, 256, (7, 11), dtype=np.uint8)
     expected = adaptive_threshold(frame, 3, 3).astype(int)
     expected[5, 2] ^= 1
-    with pytest.raises(FrameMismatch, match=r"frame 0, row 5, column 2: expected \d, got \d"):
+    with fails_at(r"frame 0, row 5, column 2: expected \d, got \d", tmp_path / "threshold.vcd"):
         run([frame], 3, 3, Polarity.DARK, 1, 1, tmp_path, expected=[expected])
-    assert (tmp_path / "threshold.vcd").stat().st_size > 0
 
 
 @pytest.mark.parametrize("kwargs, message", [
