@@ -2,7 +2,7 @@
 
 Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of
 ``docs/system.md`` (global threshold, then the local contrast on builds with it; gated centroid,
-blob candidate and sky limit; one ROI capture of gray and marks; ROI segmentation with recall,
+blob candidate, chosen by the local contrast's peak score on those builds, and sky limit; one ROI capture of gray and marks; ROI segmentation with recall,
 through the same threshold and centroid once the frame is through them) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
 equal byte for byte to :class:`lanner.golden.top.Device`'s.
 
@@ -77,10 +77,13 @@ class Top(wiring.Component):
         checks = dict(well_formed=True)
         m.submodules.threshold = threshold = SharedThreshold(max_width=width_max,
                                                              k=build.max_window, **checks)
-        m.submodules.binary = binary = Broadcast(pixel_layout(9), 4)
+        # Each pixel's mark (bit 0) and gray value (1-8), with the local contrast its score (9-16).
+        score_bits = 8 if build.contrast else 0
+        m.submodules.binary = binary = Broadcast(pixel_layout(9 + score_bits), 4)
         m.submodules.centroid = centroid = Centroid(max_width=width_max, max_height=height_max,
                                                     **checks)
-        m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max, **checks)
+        m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max,
+                                           score_bits=score_bits, **checks)
         m.submodules.sky = sky_limit = SkyLimit(max_width=width_max, max_height=height_max,
                                                 **checks)
         m.submodules.roi_capture = roi_capture = RoiCapture(bits=9, max_roi=roi,
@@ -101,13 +104,17 @@ class Top(wiring.Component):
             # The local contrast's marks join the threshold's in series: its input carries the
             # threshold's mark beside the gray pixel (docs/system.md step 2).
             m.submodules.contrast = contrast = LocalContrast(
-                max_width=width_max, s=CONTRAST_CELL, d=CONTRAST_DISTANCE, marked=True, **checks)
+                max_width=width_max, s=CONTRAST_CELL, d=CONTRAST_DISTANCE, marked=True,
+                scored=True, **checks)
             wiring.connect(m, threshold.o0, contrast.i)
             wiring.connect(m, contrast.o, binary.i)
         else:
             wiring.connect(m, threshold.o0, binary.i)
-        for n, kernel_in in enumerate((centroid_in.i[0], blobs.i, sky_limit.i)):
+        for n, kernel_in in enumerate((centroid_in.i[0], sky_limit.i)):
             _bits(m, binary.o[n], kernel_in, 0, 1)
+        map_beats(m, binary.o[2], blobs.i)        # the mark and, with scores, the score
+        m.d.comb += blobs.i.p.data[0].eq(Cat(binary.o[2].p.data[0][0],
+                                             binary.o[2].p.data[0][9:]))
         wiring.connect(m, segment.silhouette, centroid_in.i[1])
         # The centroid's input is registered (timing: the Cynthion's critical path ran from the
         # threshold's handshake through the merge into the centroid's gate and sums); the
@@ -116,7 +123,7 @@ class Top(wiring.Component):
         map_beats(m, centroid_in.o, centroid_reg.i)
         m.d.comb += centroid_reg.i.p.data[0].eq(Cat(centroid_in.o.p.data[0], centroid_in.source))
         _bits(m, centroid_reg.o, centroid.i, 0, 1)
-        wiring.connect(m, binary.o[3], roi_capture.i)
+        _bits(m, binary.o[3], roi_capture.i, 0, 9)
         wiring.connect(m, roi_capture.o, roi_split.i)
         _bits(m, roi_split.o[0], threshold.i[1], 1, 9)     # the gray ROI
         _bits(m, roi_split.o[1], segment.marker, 0, 1)     # the binary ROI, the recall's marker

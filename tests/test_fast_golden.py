@@ -12,11 +12,13 @@ import cv2
 import numpy as np
 import pytest
 
-from lanner.golden.blobs import (BlobTable, _roots, blobs, fast_blobs, fast_gated_candidate,
-                                 fast_sky_limit, gated_candidate, select, sky_limit)
+from lanner.golden.blobs import (BlobTable, Scored, _roots, blobs, fast_blobs,
+                                 fast_gated_candidate, fast_sky_limit, gated_candidate, select,
+                                 sky_limit)
 from lanner.golden.centroid import Moments, centroid, gated
 import lanner.golden.contrast as contrast_module
-from lanner.golden.contrast import FAST_MAX_S, contrast, fast_contrast
+from lanner.golden.contrast import (FAST_MAX_S, contrast, fast_contrast,
+                                   fast_contrast_and_score, fast_score, score)
 from lanner.golden.gray import fast_gray, gray
 from lanner.golden.kalman import Params
 from lanner.golden.morph import close, fast_close
@@ -89,9 +91,10 @@ def test_rounded_mean_next_to_every_tie():
         np.testing.assert_array_equal(got, (2 * s + k2) // (2 * k2), err_msg=f"k = {k}")
 
 
-def assert_same_marks(got, want, shape, where):
-    """A fast twin's marks equal the definition's; else the first pixel that differs."""
-    assert got.dtype == bool and got.shape == shape
+def assert_same_marks(got, want, shape, where, dtype=bool):
+    """A fast twin's marks (or scores) equal the definition's; else the first pixel that
+    differs."""
+    assert got.dtype == dtype and got.shape == shape
     if not np.array_equal(got, want):
         row, col = np.argwhere(got != want)[0]
         pytest.fail(f"{where}: row {row}, column {col}, expected {want[row, col]}, "
@@ -160,9 +163,14 @@ def test_threshold_rejects_as_the_definition():
 # --- local contrast -----------------------------------------------------------------------------
 
 def assert_contrast_equal(image, s, d, c_l, polarity, where):
-    assert_same_marks(fast_contrast(image, s, d, c_l, polarity),
-                      contrast(image, s, d, c_l, polarity), image.shape,
-                      f"{where}: s {s}, d {d}, c_l {c_l}, {polarity!r}")
+    """The marks and the scores, alone and from one pass, against the definitions."""
+    where = f"{where}: s {s}, d {d}, c_l {c_l}, {polarity!r}"
+    marks, scores = contrast(image, s, d, c_l, polarity), score(image, s, d, polarity)
+    both = fast_contrast_and_score(image, s, d, c_l, polarity)
+    assert_same_marks(fast_contrast(image, s, d, c_l, polarity), marks, image.shape, where)
+    assert_same_marks(both[0], marks, image.shape, where)
+    for got in (fast_score(image, s, d, polarity), both[1]):
+        assert_same_marks(got, scores, image.shape, f"{where}, score", np.uint8)
 
 
 def test_contrast_random():
@@ -287,20 +295,25 @@ def random_gate(rng, shape):
             int(rng.integers(0, shape[1] + 15)), int(rng.integers(0, shape[0] + 15)))
 
 
-def assert_same_blobs(image, gate):
-    want = blobs(gated(image, gate))
-    table = fast_blobs(image, gate)
-    assert table.moments() == want, f"shape {image.shape}, gate {gate}"     # order included
+def assert_same_blobs(image, gate, score=None):
+    """The fast table against the definition's list (with ``score``, peaks too)."""
+    want = blobs(gated(image, gate), score)
+    table = fast_blobs(image, gate, score)
+    got = table.moments() if score is None else table.scored()
+    assert got == want, f"shape {image.shape}, gate {gate}"     # order included
     assert table.total() == centroid(gated(image, gate))
     return table, want
 
 
 def test_blobs_random():
     rng = np.random.default_rng(14)
-    for _ in range(400):
+    for n in range(400):
         shape = random_shape(rng, largest=60)
         image = random_binary(rng, shape, density=float(rng.choice([0.02, 0.2, 0.5, 0.8])))
-        table, want = assert_same_blobs(image, random_gate(rng, shape))
+        # Scores of few levels (peaks tie, the count decides) or of all 256, or none.
+        score = (None, rng.integers(0, 3, shape), rng.integers(0, 256, shape))[n % 3]
+        score = score if score is None else score.astype(np.uint8)
+        table, want = assert_same_blobs(image, random_gate(rng, shape), score)
         for max_side in (1, 2, 5, 64):
             for min_count in (1, 3, 10):
                 assert table.select(max_side, min_count) == select(want, max_side, min_count)
@@ -332,27 +345,34 @@ def test_blobs_comb_merges_at_the_last_row():
     assert_same_blobs(image[::-1], None)
 
 
-def table_of(moments):
-    return BlobTable(*(np.array(column, np.int64) for column in zip(*moments)))
+def table_of(candidates):
+    """A BlobTable of Scored candidates (or of Moments, peaks 0)."""
+    scored = [c if isinstance(c, Scored) else Scored(c, 0) for c in candidates]
+    return BlobTable(*(np.array(column, np.int64) for column in
+                       zip(*(tuple(c.moments) + (c.peak,) for c in scored))))
 
 
 def test_select_ties_in_every_member():
-    """Candidates equal but in one member of the key, in both orders, and random near-ties."""
-    base = Moments(5, 10, 10, 2, 4, 3, 5)
-    for member in Moments._fields:
+    """Candidates equal but in one member of the key (the peak included), in both orders, and
+    random near-ties."""
+    base = Scored(Moments(5, 10, 10, 2, 4, 3, 5), 7)
+    for member in ("peak", *Moments._fields):
         for delta in (-1, 1):
-            pair = [base, base._replace(**{member: getattr(base, member) + delta})]
-            for candidates in (pair, pair[::-1]):
+            other = (base._replace(peak=base.peak + delta) if member == "peak" else
+                     base._replace(moments=base.moments._replace(
+                         **{member: getattr(base.moments, member) + delta})))
+            for candidates in ([base, other], [other, base]):
                 assert table_of(candidates).select(8, 1) == select(candidates, 8, 1), member
     rng = np.random.default_rng(16)
-    for _ in range(300):
+    for n in range(300):
         moments = [Moments(*(int(v) for v in rng.integers(0, 3, 7))) for _ in range(8)]
         moments = [m._replace(xmax=m.xmin + m.xmax, ymax=m.ymin + m.ymax, count=m.count + 1)
                    for m in moments]
+        candidates = moments if n % 2 else [Scored(m, int(rng.integers(0, 3))) for m in moments]
         for max_side in (1, 2, 3):
             for min_count in (1, 2, 3):
-                assert (table_of(moments).select(max_side, min_count)
-                        == select(moments, max_side, min_count))
+                assert (table_of(candidates).select(max_side, min_count)
+                        == select(candidates, max_side, min_count))
 
 
 def test_gate_stage_random():
@@ -362,6 +382,9 @@ def test_gate_stage_random():
         image = random_binary(rng, shape, density=float(rng.choice([0.02, 0.3])))
         gate = random_gate(rng, shape) or (0, 0, shape[1], shape[0])
         assert fast_gated_candidate(image, gate, 6, 2) == gated_candidate(image, gate, 6, 2)
+        score = rng.integers(0, 4, shape).astype(np.uint8)
+        assert (fast_gated_candidate(image, gate, 6, 2, score)
+                == gated_candidate(image, gate, 6, 2, score))
 
 
 def test_union_of_a_long_chain():

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from lanner.golden.centroid import Moments
+from lanner.golden.contrast import score
 from lanner.golden.kalman import F_POS, Params, Prediction
 from lanner.golden.roi import Window
 from lanner.golden.system import Config, Flags, Record, Status, System, run
+from lanner.golden.threshold import Polarity
 from lanner.host.data import demo_frame_path
 from synthetic import colour, moving_target
 
@@ -64,15 +66,33 @@ def test_gate_ignores_a_distractor_while_tracking():
         assert g.count and g.xmax < 180, "the gate should keep the distractor out"
 
 
-def test_acquisition_takes_the_largest_compact_blob():
+def test_acquisition_takes_the_largest_compact_blob_without_the_local_contrast():
     frames, truth = moving_target(frames=6)
     for frame in frames:
         frame[5:8, 5] = 90          # a 3-pixel speck: smaller than the target
         frame[100:103, :] = 60      # a band across the frame: too wide to be a candidate
-    records = run(frames)
+    records = run(frames, Config(polarity_l=Polarity(0)))
     assert records[0].blob.xmin == truth[0][0] - 4
     assert records[1].measured and abs((records[1].silhouette.xmin + records[1].roi.x)
                                        - (truth[1][0] - 4)) <= 1
+
+
+def test_acquisition_takes_the_highest_peak_then_the_largest():
+    """With the local contrast the blob of the highest peak score wins: the isolated speck
+    stands out more than the target's cross, whose arms reach its neighbour cells; among blobs
+    of equal peaks the largest."""
+    frames, truth = moving_target(frames=1)
+    frame = frames[0]
+    frame[5:8, 5] = 90
+    peaks = [int(score(frame)[ys, xs].max()) for ys, xs in
+             ((slice(5, 8), 5), (slice(truth[0][1] - 1, truth[0][1] + 2),
+                                 slice(truth[0][0] - 4, truth[0][0] + 5)))]
+    assert peaks[0] > peaks[1]
+    blob = run(frames)[0].blob
+    assert blob.xmin <= 5 <= blob.xmax and blob.ymax <= 8
+    twin = frame.copy()
+    twin[5:8, 5] = frame[5, 5]      # no speck: the target is the one candidate
+    assert run([twin])[0].blob.xmin == truth[0][0] - 4
 
 
 def test_nothing_below_the_sky_limit():

@@ -169,7 +169,9 @@ def local_contrast(gray, c_l, polarity, s=3, d=3):
     """docs/kernels.md's local contrast: the s×s cell sums around each pixel of the image with
     its border replicated, the centre's C and the four opposite pairs' sums V at distance d;
     bright where every V <= 2C - c_l·s², dark where every V >= 2C + c_l·s² (OpenCV's
-    unnormalised box filter on the padded image for the cell sums)."""
+    unnormalised box filter on the padded image for the cell sums). Also each pixel's score:
+    the larger of the polarity's 2C - max V and min V - 2C, and 0, divided by 8, floored and
+    cut at 255."""
     r = d + s // 2
     padded = cv2.copyMakeBorder(gray, r, r, r, r, cv2.BORDER_REPLICATE).astype(np.float64)
     sums = cv2.filter2D(padded, -1, np.ones((s, s)), borderType=cv2.BORDER_CONSTANT)
@@ -182,11 +184,14 @@ def local_contrast(gray, c_l, polarity, s=3, d=3):
     pairs = [cell(dy * d, dx * d) + cell(-dy * d, -dx * d)
              for dy, dx in ((0, 1), (1, 1), (1, 0), (1, -1))]
     out = np.zeros(gray.shape, bool)
+    best = np.zeros(gray.shape)
     if polarity & 2:
         out |= np.all([v <= twice - c_l * s * s for v in pairs], axis=0)
+        best = np.maximum(best, twice - np.max(pairs, axis=0))
     if polarity & 1:
         out |= np.all([v >= twice + c_l * s * s for v in pairs], axis=0)
-    return out
+        best = np.maximum(best, np.min(pairs, axis=0) - twice)
+    return out, np.minimum(np.floor(best / 8), 255)
 
 
 def moments(binary):
@@ -204,14 +209,17 @@ def inside(shape, x, y, w, h):
     return (cols >= x) & (cols < x + w) & (rows >= y) & (rows < y + h)
 
 
-def select(binary, blob_max, blob_min):
-    """The candidate: largest, then higher, then more-left, then the rest of the moments."""
+def select(binary, blob_max, blob_min, score=None):
+    """The candidate: the highest peak score (with ``score``), then largest, then higher, then
+    more-left, then the rest of the moments."""
     n, labels = cv2.connectedComponents(binary.astype(np.uint8), connectivity=8)
-    candidates = [moments(labels == i) for i in range(1, n)]
-    fitting = [m for m in candidates
+    candidates = [(score[labels == i].max() if score is not None else 0, moments(labels == i))
+                  for i in range(1, n)]
+    fitting = [(p, m) for p, m in candidates
                if m[0] >= blob_min and m[4] - m[3] < blob_max and m[6] - m[5] < blob_max]
-    return max(fitting, key=lambda m: (m[0], -m[5], -m[3], -m[6], -m[4], -m[2], -m[1]),
-               default=None)
+    best = max(fitting, key=lambda c: (c[0], c[1][0], -c[1][5], -c[1][3], -c[1][6], -c[1][4],
+                                       -c[1][2], -c[1][1]), default=None)
+    return best and best[1]
 
 
 def recall(marker, mask, max_passes):
@@ -275,15 +283,17 @@ class System:
             h = max(min(h, sky - y), 0)
         gate = (x, y, w, h) if self.tracking else (0, 0, width, sky)
         b1 = threshold(gray, cfg["k_g"], cfg["c_g"], cfg["polarity"])
+        score = None
         if cfg["polarity_l"]:
-            b1 |= local_contrast(gray, cfg["c_l"], cfg["polarity_l"])
+            marks, score = local_contrast(gray, cfg["c_l"], cfg["polarity_l"])
+            b1 |= marks
         if cfg["sky_density"]:
             counts = np.count_nonzero(b1, axis=1)
             dense = np.flatnonzero(counts >= max(width // cfg["sky_density"], 1))
             self.sky_estimate = int(dense[0]) if len(dense) else height
         in_gate = b1 & inside(b1.shape, *gate)
         global_moments = moments(in_gate)
-        blob = select(in_gate, cfg["blob_max"], cfg["blob_min"])
+        blob = select(in_gate, cfg["blob_max"], cfg["blob_min"], score)
         roi = clamp((x, y, w, h), gray.shape, self.max_roi)
 
         flags, passes, silhouette = 0, 0, EMPTY
@@ -357,7 +367,7 @@ def tint(gray, rng):
 
 
 def system_sequences(rng):
-    """(name, config, frames, horizons) of the two system sequences."""
+    """(name, config, frames, horizons) of the three system sequences."""
     # 1. Default configuration: acquisition, confirmation, tracking, a short gap, colour frames.
     #    200 columns: the cross's 9 pixels are not a dense row (sky_density 20: 10 pixels).
     frames, horizons = [], []
@@ -388,7 +398,18 @@ def system_sequences(rng):
             image[60:] = np.where(np.arange(128) % 3, 60, 200).astype(np.uint8)   # ground
         frames.append(tint(image, rng) if t % 4 == 1 else image)
         horizons.append(70 if t in (6, 7) else None)
-    return [first, ("tight configuration", config, frames, horizons)]
+    second = ("tight configuration", config, frames, horizons)
+
+    # 3. The peak decides: a large soft blob (many marks, a low local-contrast score) beside a
+    #    small sharp one (few marks, a high score); by size the soft one would be acquired. The
+    #    host sends the horizon (the soft blob's rows would be dense).
+    frames = []
+    for t in range(8):
+        image = sky_frame(rng, (64, 96))
+        image[10:24, 50 + t:64 + t] = 130
+        image[40:43, 20 + t:23 + t] = 100
+        frames.append(image)
+    return [first, second, ("the peak decides", DEFAULT_CONFIG, frames, [60] * len(frames))]
 
 
 # --- Device on its byte streams (docs/protocol.md) --------------------------------------------
