@@ -91,7 +91,7 @@ def test_acquisition_takes_the_highest_peak_then_the_largest():
     blob = run(frames)[0].blob
     assert blob.xmin <= 5 <= blob.xmax and blob.ymax <= 8
     twin = frame.copy()
-    twin[5:8, 5] = frame[5, 5]      # no speck: the target is the one candidate
+    twin[5:8, 5] = frame[5:8, 9]    # no speck: the target is the one candidate
     assert run([twin])[0].blob.xmin == truth[0][0] - 4
 
 
