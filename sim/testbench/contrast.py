@@ -3,13 +3,15 @@
 Configuration (from :func:`lanner.sim.cocotb_stream.config`): ``s``, ``d``, ``max_width``,
 ``seeds``, ``shapes`` (frame sizes as [rows, columns]), ``real_frame`` (a PNG path), ``flip``,
 ``cases`` (frames given by the test: a list of ``{"frames": [rows of pixels, ...], "c_l",
-"polarity"}``).
+"polarity"}``), ``marked`` (the top's build, ``marked`` and ``scored``: each gray frame goes in
+with a mark of its own in bit 0, and the expected pixels keep it, ORed with the kernel's, beside
+the gray value and the score).
 """
 
 import cocotb
 import numpy as np
 
-from lanner.golden.contrast import contrast, window_side
+from lanner.golden.contrast import contrast, score, window_side
 from lanner.golden.threshold import Polarity
 
 from lanner.sim.cocotb_stream import config
@@ -20,17 +22,31 @@ from .threshold import make_frames
 
 def make_tb(dut):
     cfg = config()
-    s, d = cfg["s"], cfg["d"]
+    s, d, marked = cfg["s"], cfg["d"], cfg.get("marked", False)
 
-    def golden(frame, c_l=7, polarity=Polarity.BOTH):
-        return contrast(frame, s, d, c_l, polarity).astype(int)
+    def golden(pixels, c_l=7, polarity=Polarity.BOTH):
+        if not marked:
+            return contrast(pixels, s, d, c_l, polarity).astype(int)
+        frame = (np.asarray(pixels) >> 1).astype(np.uint8)
+        hits = contrast(frame, s, d, c_l, polarity) if polarity else 0
+        scores = score(frame, s, d, polarity).astype(int) if polarity else 0
+        return pixels | hits | scores << 9
 
     def setup(dut, c_l=7, polarity=Polarity.BOTH):
         dut.c_l.value = c_l
         dut.polarity.value = int(polarity)
 
-    return KernelTB(dut, golden=golden, setup=setup, in_bits=8, out_bits=1,
-                    window=window_side(s, d))
+    tb = KernelTB(dut, golden=golden, setup=setup, in_bits=9 if marked else 8,
+                  out_bits=17 if marked else 1, window=window_side(s, d))
+    tb.encode = _marks if marked else (lambda frame: frame)
+    return tb
+
+
+def _marks(frame):
+    """A gray frame as the marked kernel takes it: bit 0 a mark of its own (every seventh pixel
+    of a hash of value and place), the gray value above."""
+    frame = np.asarray(frame).astype(int)
+    return frame << 1 | ((frame * 31 + np.arange(frame.size).reshape(frame.shape)) % 7 == 0)
 
 
 def gray_frame(rng, rows, cols):
@@ -44,7 +60,7 @@ async def random_frames(dut):
     tb = make_tb(dut)
     turn = 0
     async for rng in tb.each_seed():
-        frames = make_frames(rng, [tuple(s) for s in tb.cfg["shapes"]])
+        frames = [tb.encode(f) for f in make_frames(rng, [tuple(s) for s in tb.cfg["shapes"]])]
         turn += 1
         for c_l, polarity in [(7, Polarity.BOTH), (int(rng.integers(-4, 12)), Polarity(turn % 3 + 1))]:
             await tb.run(frames, c_l=c_l, polarity=polarity)
@@ -57,7 +73,7 @@ async def given_frames(dut):
     tb = make_tb(dut)
     async for _ in tb.each_seed():
         for case in tb.cfg["cases"]:
-            frames = [np.array(f, np.uint8) for f in case["frames"]]
+            frames = [tb.encode(np.array(f, np.uint8)) for f in case["frames"]]
             await tb.run(frames, c_l=case["c_l"], polarity=Polarity(case["polarity"]))
         assert tb.errors == 0, f"{tb.errors} error pulses on well-formed frames"
 
@@ -70,18 +86,20 @@ async def real_frame(dut):
     image, _ = read_real_frame(tb.cfg)
     tb.seed(tb.cfg["seeds"][0])
     await tb.reset()
-    await tb.run([image], c_l=7, polarity=Polarity.BOTH)
+    await tb.run([tb.encode(image)], c_l=7, polarity=Polarity.BOTH)
 
 
 @cocotb.test()
 async def malformed(dut):
     """Each malformed input pulses `error`, then the next good frame comes out exact."""
-    await make_tb(dut).malformed_per_seed(gray_frame, c_l=2)
+    tb = make_tb(dut)
+    await tb.malformed_per_seed(lambda rng, rows, cols: tb.encode(gray_frame(rng, rows, cols)),
+                                c_l=2)
 
 
 @cocotb.test()
 async def deliberately_wrong_expectation(dut):
     """Compares against a golden frame with one pixel flipped: this test must FAIL."""
     tb = make_tb(dut)
-    await deliberately_wrong(tb, gray_frame(np.random.default_rng(7), 7, 11), tb.cfg["flip"],
-                             c_l=3)
+    await deliberately_wrong(tb, tb.encode(gray_frame(np.random.default_rng(7), 7, 11)),
+                             tb.cfg["flip"], c_l=3)
