@@ -31,10 +31,11 @@ import cv2
 import numpy as np
 
 from . import _check
+from ._strips import strips
 from .threshold import Polarity, _polarity
 
-__all__ = ["DIRECTIONS", "FAST_MAX_S", "STRIP_PIXELS", "contrast", "contrast_scores",
-           "fast_contrast", "window_side"]
+__all__ = ["DIRECTIONS", "FAST_MAX_S", "contrast", "contrast_scores", "fast_contrast",
+           "window_side"]
 
 #: (dy, dx) of one cell of each opposite pair; the other cell is at (−dy, −dx).
 DIRECTIONS = ((0, 1), (1, 1), (1, 0), (1, -1))
@@ -151,12 +152,6 @@ def contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
 #: cells take :func:`contrast`.
 FAST_MAX_S = 2049
 
-#: Pixels per strip of :func:`fast_contrast` (about 240 rows of a 2200-pixel frame): few enough
-#: that a strip's intermediates stay in the cache, enough that the Python calls per strip cost
-#: little.
-STRIP_PIXELS = 1 << 19
-
-
 def _score_depth(s):
     """The OpenCV depth and NumPy type of :func:`fast_contrast`'s sums and scores: int16 when
     the pair sums, the scores and the cut margin, all within ±511·s², fit (s <= 7), else
@@ -171,10 +166,10 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
 
     1. Strips: the rows ``top .. top + n − 1`` of the result depend only on the image rows
        within ``r = d + s // 2`` of them (the cells' rows), replicated past the image's top and
-       bottom. Each strip of rows is copied with ``r`` rows of halo either side and ``d``
-       columns either side (``cv2.copyMakeBorder``, ``BORDER_REPLICATE``), the halo taken from
-       the image where it exists: only rows past the image's own edge are replicated, from its
-       own first or last row.
+       bottom. Each strip of rows (:func:`~lanner.golden._strips.strips`) is copied with ``r``
+       rows of halo either side and ``d`` columns either side (``cv2.copyMakeBorder``,
+       ``BORDER_REPLICATE``), the halo taken from the image where it exists: only rows past the
+       image's own edge are replicated, from its own first or last row.
     2. That copy is box-filtered (``cv2.boxFilter``, ``normalize=False``, ``BORDER_REPLICATE``):
        OpenCV sums in int32 and stores the sums, at most ``255·s²``, in int16 or int32
        (:func:`_score_depth`), so they are exact. Only the box rows ``r − d .. r + d + n − 1``
@@ -204,16 +199,14 @@ def fast_contrast(image, s=3, d=3, c_l=7, polarity=Polarity.BOTH):
     rows, cols = image.shape
     r = d + s // 2
     depth, dtype = _score_depth(s)
-    strip = min(max(STRIP_PIXELS // cols, 1), rows)
+    height, parts = strips(rows, cols, r)
     # Buffers reused by every strip: no new full-frame array but the result.
-    copy = np.empty((strip + 2 * r, cols + 2 * d), np.uint8)
+    copy = np.empty((height + 2 * r, cols + 2 * d), np.uint8)
     sums = np.empty(copy.shape, dtype)
-    buffers = np.empty((4, strip, cols), dtype)
+    buffers = np.empty((4, height, cols), dtype)
     margin = _margin(c_l, s)
     out = np.empty(image.shape, bool)
-    for top in range(0, rows, strip):
-        n = min(strip, rows - top)
-        first, last = max(top - r, 0), min(top + n + r, rows)
+    for top, n, first, last in parts:
         window = cv2.copyMakeBorder(image[first:last], first - (top - r), top + n + r - last,
                                     d, d, cv2.BORDER_REPLICATE, dst=copy[:n + 2 * r])
         box = cv2.boxFilter(window, depth, (s, s), dst=sums[:n + 2 * r], normalize=False,

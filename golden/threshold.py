@@ -9,8 +9,8 @@ when the same holds on the inverted image ``255 - p``. The gateware compares wit
 where ``S`` is the box sum; both sides are exact integers.
 
 :func:`adaptive_threshold` is the definition, written as the gateware computes it;
-:func:`fast_adaptive_threshold` is its exact twin on OpenCV's integer box sum, which the
-per-frame system runs (``docs/system.md``, "Speed").
+:func:`fast_adaptive_threshold` is its exact twin on OpenCV's integer box sum, in strips, which
+the per-frame system runs (``docs/system.md``, "Speed").
 """
 
 import enum
@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from . import _check
+from ._strips import strips
 
 
 class Polarity(enum.IntFlag):
@@ -107,7 +108,7 @@ FAST_MAX_K = 127
 
 
 def fast_adaptive_threshold(image, k, c, polarity=Polarity.DARK):
-    """:func:`adaptive_threshold`, bit for bit, in a few OpenCV passes over the image.
+    """:func:`adaptive_threshold`, bit for bit, in horizontal strips of a few OpenCV passes.
 
     Why it is exact, step by step:
 
@@ -115,22 +116,32 @@ def fast_adaptive_threshold(image, k, c, polarity=Polarity.DARK):
        box sum of :func:`box_sum`: OpenCV sums rows, then runs column sums, in int32 (exact), and
        stores them saturated to the output type. The output is uint16 when ``255·k² <= 65535``
        (k <= 15), else int32, so nothing saturates.
-    2. The comparison ``2k²·(p + c) <= 2S + k²`` is ``p + c <= m`` with
+    2. Strips: the sums of rows ``top .. top + n − 1`` read only the image rows within
+       ``r = k // 2`` of them. Each strip is box-filtered as the image rows ``first .. last − 1``
+       (:func:`~lanner.golden._strips.strips`), those rows within ``r`` that exist, and only
+       its rows ``top .. top + n − 1`` are read. Where the halo is cut by the image's top or
+       bottom, the filter's replicated border is the image's own first or last row, as in
+       :func:`box_sum`; elsewhere a row read sums only rows of the strip, and the filter's
+       border never enters. Every strip has all the image's columns, so across the columns the
+       filter's border is the image's.
+    3. The comparison ``2k²·(p + c) <= 2S + k²`` is ``p + c <= m`` with
        ``m = floor(S / k² + 1/2)``, the mean rounded half up (``p + c`` is an integer). k² is odd,
        so ``2S = (2n + 1)·k²`` has no solution: ``S / k²`` is never a tie, and stays at least
        ``1 / (2k²)`` away from every ``n + 1/2``.
-    3. ``cv2.convertScaleAbs(S, alpha=1/k²)`` rounds ``S · alpha`` to the nearest uint8. In single
+    4. ``cv2.convertScaleAbs(S, alpha=1/k²)`` rounds ``S · alpha`` to the nearest uint8. In single
        precision ``S < 2**24`` is exact, and the two roundings (of ``1/k²`` and of the product)
        leave the product within about ``255 · 2**-23 = 3.04e-5`` of ``S / k²``, less than
        ``1 / (2k²)`` (``3.10e-5`` at k = 127): it rounds to ``m`` (:func:`rounded_mean`,
        checked in the tests for every S of every window up to 31, and next to every tie up to
        127). Larger windows take :func:`adaptive_threshold`.
-    4. The bright test ``255 - p + c <= round((255k² - S) / k²)`` is ``p - c >= m``, because
+    5. The bright test ``255 - p + c <= round((255k² - S) / k²)`` is ``p - c >= m``, because
        ``round(255 - S/k²) = 255 - m`` when there is no tie.
-    5. So with ``v = m - p``: dark is ``v >= c``, bright ``-v >= c``, and both
-       ``|v| >= c`` (for ``c <= 0`` every pixel is one or the other). These are computed from
-       the saturating uint8 differences ``max(v, 0)`` and ``max(-v, 0)`` (``cv2.subtract``) and
-       ``|v|`` (``cv2.absdiff``), which are exact.
+    6. So with ``v = m - p``: dark is ``v >= c``, bright ``-v >= c``, and both ``|v| >= c``.
+       As ``|v| <= 255``, ``c > 255`` marks no pixel, and ``c <= -255`` (for both, ``c <= 0``)
+       every pixel. Otherwise one exact uint8 difference decides (:func:`_difference`): for
+       both ``|v|`` (``cv2.absdiff``) against ``c``; for one polarity, with ``u = v`` (dark) or
+       ``-v`` (bright), ``u >= c`` is ``max(u, 0) >= c`` when ``c >= 1`` and
+       ``max(-u, 0) <= -c`` when ``c <= 0``, both from the saturating ``cv2.subtract``.
 
     Parameters and result as :func:`adaptive_threshold`.
     """
@@ -140,40 +151,49 @@ def fast_adaptive_threshold(image, k, c, polarity=Polarity.DARK):
     polarity = _polarity(polarity)
     if k > FAST_MAX_K:
         return adaptive_threshold(image, k, c, polarity)
-    s = cv2.boxFilter(image, _sum_depth(k), (k, k), normalize=False,
-                      borderType=cv2.BORDER_REPLICATE)
-    mean = rounded_mean(s, k)
-    if polarity == Polarity.BOTH:
-        return _at_least(cv2.absdiff(mean, image), None, c)
-    below = cv2.subtract(mean, image)       # max(m - p, 0)
-    above = cv2.subtract(image, mean)       # max(p - m, 0)
-    if polarity == Polarity.DARK:
-        return _at_least(below, above, c)
-    return _at_least(above, below, c)
+    if c > 255 or c <= (0 if polarity == Polarity.BOTH else -255):
+        return np.full(image.shape, c <= 0)
+    compare, bound = (np.greater_equal, c) if c >= 1 else (np.less_equal, -c)
+    rows, cols = image.shape
+    r = k // 2
+    depth, dtype = _sum_depth(k)
+    height, parts = strips(rows, cols, r)
+    # Buffers reused by every strip: no new full-frame array but the result.
+    sums = np.empty((height + 2 * r, cols), dtype)
+    mean, difference = np.empty((2, height, cols), np.uint8)
+    out = np.empty(image.shape, bool)
+    for top, n, first, last in parts:
+        box = cv2.boxFilter(image[first:last], depth, (k, k), dst=sums[:last - first],
+                            normalize=False, borderType=cv2.BORDER_REPLICATE)
+        m = rounded_mean(box[top - first:top - first + n], k, dst=mean[:n])
+        compare(_difference(m, image[top:top + n], polarity, c, difference[:n]), bound,
+                out=out[top:top + n])
+    return out
 
 
 def _sum_depth(k):
-    """The narrowest OpenCV depth that holds every k×k box sum of uint8 pixels."""
-    return cv2.CV_16U if 255 * k * k <= 0xFFFF else cv2.CV_32S
+    """The narrowest OpenCV depth, and its NumPy type, that holds every k×k box sum of uint8
+    pixels."""
+    return (cv2.CV_16U, np.uint16) if 255 * k * k <= 0xFFFF else (cv2.CV_32S, np.int32)
 
 
-def rounded_mean(s, k):
+def rounded_mean(s, k, dst=None):
     """``floor(s / k² + 1/2)`` as uint8 for box sums ``s`` (of :func:`_sum_depth`), by
-    ``cv2.convertScaleAbs``; exact for odd k <= :data:`FAST_MAX_K` (see
-    :func:`fast_adaptive_threshold`, step 3)."""
-    return cv2.convertScaleAbs(s, alpha=1.0 / (k * k))
+    ``cv2.convertScaleAbs`` (into ``dst`` if given); exact for odd k <= :data:`FAST_MAX_K`
+    (see :func:`fast_adaptive_threshold`, step 4)."""
+    return cv2.convertScaleAbs(s, dst=dst, alpha=1.0 / (k * k))
 
 
-def _at_least(excess, shortfall, c):
-    """``v >= c`` for a signed ``v`` given as ``excess = max(v, 0)`` and ``shortfall =
-    max(-v, 0)`` (uint8; ``shortfall`` None when ``v = |v|``, as for BOTH)."""
-    if c > 255:
-        return np.zeros(excess.shape, bool)
-    if c >= 1:
-        return excess >= c
-    if shortfall is None or c < -255:
-        return np.ones(excess.shape, bool)
-    return shortfall <= -c
+def _difference(mean, image, polarity, c, dst):
+    """The uint8 difference, into ``dst``, that decides a pixel for ``−255 < c <= 255``
+    (:func:`fast_adaptive_threshold`, step 6): ``|v|`` for BOTH, else ``max(u, 0)`` for
+    ``c >= 1`` and ``max(−u, 0)`` for ``c <= 0``, with ``u = m − p`` (DARK) or ``p − m``
+    (BRIGHT)."""
+    if polarity == Polarity.BOTH:
+        return cv2.absdiff(mean, image, dst=dst)
+    if (polarity == Polarity.DARK) == (c >= 1):
+        return cv2.subtract(mean, image, dst=dst)     # max(m − p, 0)
+    return cv2.subtract(image, mean, dst=dst)         # max(p − m, 0)
 
 
 def _polarity(polarity):

@@ -12,10 +12,10 @@ import cv2
 import numpy as np
 import pytest
 
+import lanner.golden._strips as strips_module
 from lanner.golden.blobs import (BlobTable, _roots, blobs, fast_blobs, fast_gated_candidate,
                                  fast_sky_limit, gated_candidate, select, sky_limit)
 from lanner.golden.centroid import Moments, centroid, gated
-import lanner.golden.contrast as contrast_module
 from lanner.golden.contrast import FAST_MAX_S, contrast, fast_contrast
 from lanner.golden.gray import fast_gray, gray
 from lanner.golden.kalman import Params
@@ -72,8 +72,7 @@ def test_rounded_mean_of_every_box_sum(k):
     """Step 3 of the exactness argument, for every S a k×k window of uint8 pixels can have."""
     s = np.arange(255 * k * k + 1)
     want = (2 * s + k * k) // (2 * k * k)
-    got = rounded_mean(s.astype(np.uint16 if _sum_depth(k) == cv2.CV_16U else np.int32)
-                       .reshape(1, -1), k).ravel()
+    got = rounded_mean(s.astype(_sum_depth(k)[1]).reshape(1, -1), k).ravel()
     np.testing.assert_array_equal(got, want)
 
 
@@ -84,8 +83,7 @@ def test_rounded_mean_next_to_every_tie():
         n = np.arange(256)
         s = np.concatenate([n * k2 + (k2 - 1) // 2, n * k2 + (k2 + 1) // 2, [0, 255 * k2]])
         s = s[s <= 255 * k2]
-        got = rounded_mean(s.astype(np.uint16 if _sum_depth(k) == cv2.CV_16U else np.int32)
-                           .reshape(1, -1), k).ravel()
+        got = rounded_mean(s.astype(_sum_depth(k)[1]).reshape(1, -1), k).ravel()
         np.testing.assert_array_equal(got, (2 * s + k2) // (2 * k2), err_msg=f"k = {k}")
 
 
@@ -125,24 +123,79 @@ def test_threshold_edge_cases(shape, k):
                 assert_threshold_equal(image, k, c, polarity, f"{name} {shape}")
 
 
+def near_tie_offsets(rng, image, k, pixels=3):
+    """Offsets c that put ``pixels`` random pixels at p = mean - c - 1, mean - c, mean - c + 1
+    (dark) and at the same distances from mean + c (bright): the edges of both comparisons."""
+    mean = (2 * box_sum(image, k) + k * k) // (2 * k * k)
+    v = (mean - image.astype(np.int64)).ravel()
+    return sorted({int(s * v[i] + d) for i in rng.integers(0, v.size, pixels) for d in (-1, 0, 1)
+                   for s in (1, -1)})
+
+
 def test_threshold_near_ties():
-    """Offsets c chosen so that pixels sit at p = mean - c - 1, mean - c, mean - c + 1 (dark)
-    and at the same distances from mean + c (bright): the edges of both comparisons."""
     rng = np.random.default_rng(12)
     for case in range(120):
         shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
         image = random_gray(rng, shape)
         k = int(rng.choice(range(3, 32, 2)))
-        mean = (2 * box_sum(image, k) + k * k) // (2 * k * k)
-        v = (mean - image.astype(np.int64)).ravel()
-        for c in {int(s * v[i] + d) for i in rng.integers(0, v.size, 3) for d in (-1, 0, 1)
-                  for s in (1, -1)}:
+        for c in near_tie_offsets(rng, image, k):
             for polarity in Polarity:
                 assert_threshold_equal(image, k, c, polarity, f"case {case}")
 
 
-def test_threshold_on_the_bundled_real_frame():
+def strips_of(monkeypatch, rows, cols):
+    """Make the fast twins that work in strips (the threshold, the local contrast) cut frames
+    ``cols`` wide into strips of ``rows`` rows."""
+    monkeypatch.setattr(strips_module, "STRIP_PIXELS", rows * cols)
+
+
+@pytest.mark.parametrize("strip", [1, 2, 3, 5, 8])
+def test_threshold_in_strips(strip, monkeypatch):
+    """Strips of a few rows: many strip boundaries, a last strip shorter than the others, halos
+    (k // 2 rows) longer than a strip and than the frame, the top and bottom replicated into the
+    first and last strips; sums in uint16 (k <= 15) and int32 up to the largest fast window,
+    every polarity, offsets at near ties and at and past the ends of the differences."""
+    rng = np.random.default_rng(50 + strip)
+    for case in range(40):
+        shape = random_shape(rng, largest=40)
+        strips_of(monkeypatch, strip, shape[1])
+        image = random_gray(rng, shape)
+        k = int(rng.choice([3, 5, 7, 15, 17, 31, 63, FAST_MAX_K]))
+        offsets = (near_tie_offsets(rng, image, k, pixels=2)
+                   + [int(rng.integers(-300, 301)), int(rng.integers(-30, 31))])
+        for c in offsets:
+            for polarity in Polarity:
+                assert_threshold_equal(image, k, c, polarity, f"case {case}, strips of {strip}")
+    for shape in EDGE_SHAPES:
+        strips_of(monkeypatch, strip, shape[1])
+        for name, image in edge_images(shape, rng).items():
+            for k in (3, 15, 17, FAST_MAX_K):
+                for c in (-256, -255, -254, 0, 1, 255, 256):
+                    for polarity in Polarity:
+                        assert_threshold_equal(image, k, c, polarity,
+                                               f"{name} {shape}, strips of {strip}")
+
+
+def test_threshold_near_ties_across_default_strips():
+    """A frame of three strips at the default size (the last one short), with offsets at near
+    ties."""
+    cols = 1100
+    rows = 2 * (strips_module.STRIP_PIXELS // cols) + 57
+    rng = np.random.default_rng(13)
+    images = {"sky": sky_frame(rng, (rows, cols)),
+              "noise": rng.integers(0, 256, (rows, cols), dtype=np.uint8)}
+    for name, image in images.items():
+        for k in (15, 31):
+            for c in near_tie_offsets(rng, image, k, pixels=2):
+                for polarity in Polarity:
+                    assert_threshold_equal(image, k, c, polarity, f"{name} {rows} x {cols}")
+
+
+@pytest.mark.parametrize("strip", [None, 37])
+def test_threshold_on_the_bundled_real_frame(strip, monkeypatch):
     image = gray(cv2.imread(str(ASSET), cv2.IMREAD_COLOR))
+    if strip:
+        strips_of(monkeypatch, strip, image.shape[1])
     for k, c in ((15, 20), (7, 8), (31, -3), (3, 0)):
         for polarity in Polarity:
             assert_threshold_equal(image, k, c, polarity, ASSET.name)
@@ -197,11 +250,6 @@ def test_contrast_near_ties(s, d):
                 assert_contrast_equal(frame, s, d, c_l, polarity, f"frame {n}")
 
 
-def strips_of(monkeypatch, rows, cols):
-    """Make :func:`fast_contrast` cut frames ``cols`` wide into strips of ``rows`` rows."""
-    monkeypatch.setattr(contrast_module, "STRIP_PIXELS", rows * cols)
-
-
 @pytest.mark.parametrize("strip", [1, 2, 3, 5, 8])
 def test_contrast_in_strips(strip, monkeypatch):
     """Strips of a few rows: many strip boundaries, a last strip shorter than the others, halos
@@ -230,7 +278,7 @@ def test_contrast_near_ties_across_default_strips():
     """A frame of three strips at the default size (the last one short), with scores at c_l·s²
     and one step either side."""
     cols = 1100
-    rows = 2 * (contrast_module.STRIP_PIXELS // cols) + 57
+    rows = 2 * (strips_module.STRIP_PIXELS // cols) + 57
     frames, thresholds = near_tie_cases(np.random.default_rng(7), [(rows, cols)], 3, 3)
     for c_l in thresholds:
         for polarity in Polarity:
