@@ -8,7 +8,9 @@ from blob_cases import TIE_BREAKS, tie_break_frame
 
 MODULE = "lanner.sim.testbench.blobs"
 SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [19, 13]]
-KERNELS = {"blobs": Blobs, "sky": SkyLimit}
+# "scored": the blob stage as the top builds it with the local contrast, 8-bit scores.
+KERNELS = {"blobs": Blobs, "scored": lambda **sizes: Blobs(score_bits=8, **sizes),
+           "sky": SkyLimit}
 
 
 @pytest.fixture(scope="module", params=sorted(KERNELS))
@@ -38,7 +40,7 @@ def test_blobs_cocotb_tie_breaks(kernel_build, build_root):
                build_root / kernel / "tie_breaks")
 
 
-@pytest.mark.parametrize("kernel_build", ["blobs"], indirect=True)
+@pytest.mark.parametrize("kernel_build", ["blobs", "scored"], indirect=True)
 def test_blobs_cocotb_wrong_expectation_fails(kernel_build, build_root):
     kernel, build = kernel_build
     run_dir = build_root / kernel / "wrong"

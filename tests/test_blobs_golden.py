@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.ndimage as ndi
 
-from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.golden.blobs import Scored, blobs, select, sky_limit
 from lanner.golden.centroid import Moments
 from blob_cases import TIE_BREAKS, tie_break_frame
 
@@ -29,6 +29,49 @@ def test_blobs_random_against_opencv(seed):
         shape = tuple(rng.integers(1, 48, 2))
         image = rng.random(shape) < rng.uniform(0.05, 0.7)
         assert sorted(blobs(image)) == _oracle(image)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_blob_peaks_against_scipy(seed):
+    """Each blob's peak is the largest score of its pixels: SciPy's labelling and
+    ``ndimage.maximum`` per label, matched to the blobs by their moments."""
+    rng = np.random.default_rng(seed)
+    for n in range(60):
+        shape = tuple(rng.integers(1, 48, 2))
+        image = rng.random(shape) < rng.uniform(0.05, 0.7)
+        score = rng.integers(0, (3, 256)[n % 2], shape).astype(np.uint8)
+        labels, count = ndi.label(image, structure=np.ones((3, 3)))
+        peaks = ndi.maximum(score, labels, index=np.arange(1, count + 1)) if count else []
+        oracle = {m: int(p) for m, p in zip(_oracle_by_label(labels, count), np.atleast_1d(peaks))}
+        found = blobs(image, score)
+        assert all(isinstance(b, Scored) for b in found)
+        assert {b.moments: b.peak for b in found} == oracle
+        assert [b.moments for b in found] == blobs(image)      # the same blobs, same order
+
+
+def _oracle_by_label(labels, count):
+    """The moments of SciPy's labels 1 .. count, in label order."""
+    found = []
+    for i in range(1, count + 1):
+        ys, xs = np.nonzero(labels == i)
+        found.append(Moments(len(xs), int(xs.sum()), int(ys.sum()), int(xs.min()), int(xs.max()),
+                             int(ys.min()), int(ys.max())))
+    return found
+
+
+def test_select_takes_the_highest_peak_then_the_largest():
+    small, large = Moments(3, 3, 3, 1, 1, 1, 3), Moments(40, 400, 400, 5, 12, 5, 12)
+    assert select([Scored(small, 9), Scored(large, 8)], 32, 1) == small
+    assert select([Scored(small, 8), Scored(large, 8)], 32, 1) == large      # tie: the largest
+    assert select([Scored(small, 9), Scored(large, 8)], 32, 4) == large      # too few pixels
+    assert select([small, large], 32, 1) == large                            # no scores
+
+
+def test_blobs_reject_a_score_of_another_shape():
+    with pytest.raises(ValueError, match=r"score must have the image's shape \(3, 4\)"):
+        blobs(np.zeros((3, 4), bool), np.zeros((4, 3), np.uint8))
+    with pytest.raises(ValueError, match="score must be a uint8 array"):
+        blobs(np.zeros((3, 4), bool), np.zeros((3, 4), np.int16))
 
 
 CASES = {

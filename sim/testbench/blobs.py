@@ -1,7 +1,8 @@
 """cocotb testbench of the blob stage and the sky limit against their golden twins.
 
-Configuration: ``kernel`` (``blobs`` or ``sky``), ``max_width``, ``max_height``, ``seeds``,
-``shapes``, ``flip``, ``frames`` (binary frames given by the test, as lists of rows).
+Configuration: ``kernel`` (``blobs``, ``scored``: the blob stage with 8-bit scores above each
+mark, as the top on builds with the local contrast, or ``sky``), ``max_width``, ``max_height``,
+``seeds``, ``shapes``, ``flip``, ``frames`` (binary frames given by the test, as lists of rows).
 """
 
 import cocotb
@@ -35,8 +36,12 @@ def make_tb(dut):
         return KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
                         out_layout=data.StructLayout({"limit": unsigned(bits_for(height))}))
 
+    scored = cfg["kernel"] == "scored"
+
     def reference(frame, gate=None, max_side=96, min_count=3):
-        best = select(blobs(gated(frame.astype(bool), gate)), max_side, min_count)
+        marks = (frame & 1).astype(bool)
+        score = (frame >> 1).astype(np.uint8) if scored else None
+        best = select(blobs(gated(marks, gate), score), max_side, min_count)
         return best._asdict() if best else EMPTY
 
     def setup(dut, gate=None, max_side=96, min_count=3):
@@ -45,8 +50,16 @@ def make_tb(dut):
         dut.max_side.value = max_side
         dut.min_count.value = min_count
 
-    return KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
-                    out_layout=moments_layout(width, height))
+    tb = KernelTB(dut, golden=reference, setup=setup, in_bits=9 if scored else 1, window=1,
+                  out_layout=moments_layout(width, height))
+    tb.frame = _scored_frame if scored else binary_frame
+    return tb
+
+
+def _scored_frame(rng, rows, cols, density=0.5):
+    """A binary frame with a score above each mark: few levels (peaks tie) or all 256."""
+    levels = int(rng.choice([3, 256]))
+    return binary_frame(rng, rows, cols, density) | rng.integers(0, levels, (rows, cols)) << 1
 
 
 @cocotb.test()
@@ -54,8 +67,8 @@ async def random_frames(dut):
     """Odd sizes and densities from sparse to merged; blob limits, gates or sky densities."""
     tb = make_tb(dut)
     async for rng in tb.each_seed():
-        frames = [binary_frame(rng, r, c, d) for r, c in tb.cfg["shapes"]
-                  for d in (0.0, 0.05, 0.3, 0.6)]
+        make = tb.frame if tb.cfg["kernel"] != "sky" else binary_frame
+        frames = [make(rng, r, c, d) for r, c in tb.cfg["shapes"] for d in (0.0, 0.05, 0.3, 0.6)]
         if tb.cfg["kernel"] == "sky":
             for density in (0, 1, 4, 20):
                 await tb.run(frames, density=density)
@@ -79,11 +92,12 @@ async def given_frames(dut):
 @cocotb.test()
 async def malformed(dut):
     """Each malformed input pulses `error` and gives no record; the next good frame's is exact."""
-    await make_tb(dut).malformed_per_seed(binary_frame)
+    tb = make_tb(dut)
+    await tb.malformed_per_seed(getattr(tb, "frame", binary_frame))
 
 
 @cocotb.test()
 async def deliberately_wrong_expectation(dut):
     """Compares against a golden record with one field off by one: this test must FAIL."""
     tb = make_tb(dut)
-    await deliberately_wrong(tb, binary_frame(np.random.default_rng(7), 9, 13, 0.4), tb.cfg["flip"])
+    await deliberately_wrong(tb, tb.frame(np.random.default_rng(7), 9, 13, 0.4), tb.cfg["flip"])
