@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.ndimage as ndi
 
-from lanner.golden.contrast import contrast, contrast_scores, window_side
+from lanner.golden.contrast import contrast, contrast_scores, score, window_side
 from lanner.golden.threshold import Polarity
 from test_golden import random_gray, random_shape
 
@@ -52,6 +52,20 @@ def check_against_oracle(image, s, d, where):
                 row, col = np.argwhere(got != want)[0]
                 pytest.fail(f"{where}, c_l {c_l}, {polarity!r}: row {row}, column {col}, "
                             f"expected {want[row, col]}, got {got[row, col]}")
+    # The score: the polarity's largest score in grey levels, and 0, in units of 4 / s² grey
+    # level (the scores' 1 / 2s², eight of them), floored and cut at 255.
+    for polarity in Polarity:
+        best = np.zeros(image.shape)
+        if polarity & Polarity.BRIGHT:
+            best = np.maximum(best, bright)
+        if polarity & Polarity.DARK:
+            best = np.maximum(best, dark)
+        want = np.minimum(np.floor(best * s * s / 4 + 1e-9), 255)
+        got = score(image, s, d, polarity)
+        if not np.array_equal(got, want):
+            row, col = np.argwhere(got != want)[0]
+            pytest.fail(f"{where}, score {polarity!r}: row {row}, column {col}, "
+                        f"expected {want[row, col]}, got {got[row, col]}")
 
 
 @pytest.mark.parametrize("s", [1, 3, 5])
