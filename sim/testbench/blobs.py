@@ -33,8 +33,10 @@ def make_tb(dut):
         def setup(dut, density=20):
             dut.density.value = density
 
-        return KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
-                        out_layout=data.StructLayout({"limit": unsigned(bits_for(height))}))
+        tb = KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
+                      out_layout=data.StructLayout({"limit": unsigned(bits_for(height))}))
+        tb.frame = binary_frame
+        return tb
 
     scored = cfg["kernel"] == "scored"
 
@@ -67,8 +69,8 @@ async def random_frames(dut):
     """Odd sizes and densities from sparse to merged; blob limits, gates or sky densities."""
     tb = make_tb(dut)
     async for rng in tb.each_seed():
-        make = tb.frame if tb.cfg["kernel"] != "sky" else binary_frame
-        frames = [make(rng, r, c, d) for r, c in tb.cfg["shapes"] for d in (0.0, 0.05, 0.3, 0.6)]
+        frames = [tb.frame(rng, r, c, d) for r, c in tb.cfg["shapes"]
+                  for d in (0.0, 0.05, 0.3, 0.6)]
         if tb.cfg["kernel"] == "sky":
             for density in (0, 1, 4, 20):
                 await tb.run(frames, density=density)
@@ -93,7 +95,7 @@ async def given_frames(dut):
 async def malformed(dut):
     """Each malformed input pulses `error` and gives no record; the next good frame's is exact."""
     tb = make_tb(dut)
-    await tb.malformed_per_seed(getattr(tb, "frame", binary_frame))
+    await tb.malformed_per_seed(tb.frame)
 
 
 @cocotb.test()
