@@ -57,10 +57,13 @@ class Build:
     contrast : int
         3 when the build has the local-contrast stage (``docs/system.md``), 0 when it has none:
         ``polarity_l`` goes up to it.
+    weights : int
+        1 when the build has the contrast-weighted centroid (:mod:`~lanner.golden.weighted`), 0
+        when it measures the binary centroid only: ``weighted`` goes up to it.
     config : Config, optional
         The configuration the device starts with and the host sends when the user gives none;
         by default :class:`~lanner.golden.system.Config`'s defaults with the windows cut to
-        ``max_window`` and the local contrast off without the stage. It must be one the build
+        ``max_window`` and the local contrast and the weights off without them. It must be one the build
         runs.
 
     Raises
@@ -74,6 +77,7 @@ class Build:
     max_roi: int = 128
     max_window: int = 15
     contrast: int = 3
+    weights: int = 1
     config: Config | None = None
 
     def __post_init__(self):
@@ -85,7 +89,8 @@ class Build:
             config = Config()
             config = config._replace(k_g=min(config.k_g, self.max_window),
                                      k_r=min(config.k_r, self.max_window),
-                                     polarity_l=Polarity(min(config.polarity_l, self.contrast)))
+                                     polarity_l=Polarity(min(config.polarity_l, self.contrast)),
+                                     weighted=min(config.weighted, self.weights))
         if not isinstance(config, Config):
             raise ValueError(f"config must be a Config, not {config!r}")
         check_config(config, self)
@@ -93,7 +98,8 @@ class Build:
 
     def __str__(self):
         return (f"frames to {self.max_width}x{self.max_height}, ROI {self.max_roi}, window "
-                f"{self.max_window}" + ("" if self.contrast else ", no local contrast"))
+                f"{self.max_window}" + ("" if self.contrast else ", no local contrast")
+                + ("" if self.weights else ", binary centroid"))
 
     def sizes(self):
         """The build parameters but the configuration: name → int, in INFO's order."""

@@ -73,6 +73,8 @@ BUILD_FIELDS = (
     Field("max_window", "u8", "largest threshold window (`k_g`, `k_r`)", 3, odd=True),
     Field("contrast", "u8", "highest `polarity_l`: 3 with the local-contrast stage, 0 without",
           0, 3),
+    Field("weights", "u8", "highest `weighted`: 1 with the contrast-weighted centroid, 0 without",
+          0, 1),
 )
 
 #: The runtime configuration (:class:`lanner.golden.system.Config`, Kalman parameters flat), in
@@ -86,6 +88,8 @@ CONFIG_FIELDS = (
           "3 both", 0, "contrast"),
     Field("k_r", "u8", "ROI thresholds' window (both polarities)", **_WINDOW),
     Field("c_r", "i16", "ROI thresholds' offset, gray levels", -256, 255),
+    Field("weighted", "bool", "the measurement: 1 the silhouette's contrast-weighted centroid, "
+          "0 its binary centroid", 0, "weights"),
     Field("margin", "u8", "ROI margin around the wingspan, px"),
     Field("max_passes", "u8", "recall pass cap", 1),
     Field("blob_max", "u8", "a candidate blob or silhouette is narrower and lower than this, px",

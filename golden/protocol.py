@@ -119,7 +119,7 @@ def decode_config(payload, build=None):
     """
     values = dict(zip((field.name for field in fields.CONFIG_FIELDS), CONFIG.unpack(payload)))
     fields.check(fields.CONFIG_FIELDS, values,
-                 {"max_window": 255, "contrast": 3} if build is None else build.sizes())
+                 {"max_window": 255, "contrast": 3, "weights": 1} if build is None else build.sizes())
     return config_from_values(values)
 
 

@@ -10,8 +10,10 @@ frame's ROI and gate. :class:`System` emits one :class:`Record` per frame; the g
 Choices this model fixes (``docs/system.md``):
 
 * The measurement is the silhouette's centroid in image coordinates and its bounding-box width,
-  in 16 fraction bits: ``x = (x0 << 16) + (Σx · 2¹⁶ + n/2) // n`` (rounded half up). A silhouette
-  wider or taller than ``blob_max`` is no measurement (it is clutter the ROI grew into).
+  in 16 fraction bits: ``x = (x0 << 16) + (Σx · 2¹⁶ + n/2) // n`` (rounded half up), or with
+  ``weighted`` its contrast-weighted centroid (:mod:`~lanner.golden.weighted`: Σw·x and Σw in
+  place of Σx and n) when its weights sum above 0. A silhouette wider or taller than
+  ``blob_max`` is no measurement (it is clutter the ROI grew into).
 * The sky limit: rows at or below ``limit - sky_margin`` are outside every gate and every ROI.
   ``limit`` is the horizon row the host computes from attitude data, or, without it, the first
   densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`).
@@ -42,6 +44,7 @@ from .recall import MAX_PASSES
 from .roi import MAX_ROI, Window, capture
 from .segment import fast_segment, segment
 from .threshold import Polarity, adaptive_threshold, fast_adaptive_threshold
+from .weighted import weighted_moments
 
 #: The local-contrast stage's cells: 3×3 at distance 3 (``docs/system.md`` step 2).
 CONTRAST_CELL, CONTRAST_DISTANCE = 3, 3
@@ -114,6 +117,8 @@ class Config(NamedTuple):
     c_l, polarity_l : local-contrast threshold (half gray levels) and polarity, whose marks join
         the global threshold's (0: the stage off; a build without it takes only 0).
     k_r, c_r : ROI thresholds' window and offset (both polarities).
+    weighted : 1: the measurement is the silhouette's contrast-weighted centroid, 0: its binary
+        centroid (a build without the weights takes only 0).
     margin : ROI margin around the wingspan, px.
     max_passes : recall pass cap.
     blob_max, blob_min : largest side of a candidate blob and of a silhouette, px; fewest pixels
@@ -132,6 +137,7 @@ class Config(NamedTuple):
     polarity_l: Polarity = Polarity.BOTH
     k_r: int = 7
     c_r: int = 8
+    weighted: int = 1
     margin: int = 20
     max_passes: int = MAX_PASSES
     blob_max: int = 96
@@ -284,9 +290,13 @@ class System:
             flags |= Flags.REJECTED
         x = y = wing = 0
         if measured:
-            n = silhouette.count
-            x = (stored.x << F_POS) + _round_div(silhouette.sum_x << F_POS, n)
-            y = (stored.y << F_POS) + _round_div(silhouette.sum_y << F_POS, n)
+            n, sum_x, sum_y = silhouette.count, silhouette.sum_x, silhouette.sum_y
+            if cfg.weighted:
+                weights = weighted_moments(gray_roi, marker_roi, seg.silhouette)
+                if weights.weight:
+                    n, sum_x, sum_y = weights.weight, weights.sum_x, weights.sum_y
+            x = (stored.x << F_POS) + _round_div(sum_x << F_POS, n)
+            y = (stored.y << F_POS) + _round_div(sum_y << F_POS, n)
             wing = silhouette.width << F_POS
         prediction = self.kalman.step((x, y, wing) if measured else None)
         if prediction.saturated:
