@@ -34,6 +34,7 @@ from .protocol import EventKind, RecordKind, config_layout, event_layout, header
     record_layout
 from .recall import status_layout
 from .roi import window_layout
+from .weighted import weighted_layout
 
 __all__ = ["System"]
 
@@ -93,6 +94,9 @@ class System(wiring.Component):
         The ROI as stored (clamped to the frame and the maximum ROI).
     recall : ``In(stream.Signature(status_layout))``
         The ROI segmentation's passes and convergence (none for an empty ROI).
+    weights : ``In(stream.Signature(weighted_layout(max_roi)))``
+        The silhouette's contrast-weighted moments (none for an empty ROI; only on a build with
+        ``weights``).
     """
 
     def __init__(self, build):
@@ -115,6 +119,8 @@ class System(wiring.Component):
             "sky_limit": In(stream.Signature(unsigned(bits_for(build.max_height)))),
             "captured": In(stream.Signature(windows)),
             "recall": In(stream.Signature(status_layout)),
+            **({"weights": In(stream.Signature(weighted_layout(build.max_roi)))}
+               if build.weights else {}),
         })
 
     def elaborate(self, platform):
@@ -167,6 +173,7 @@ class System(wiring.Component):
         passes = Signal(8)
         not_converged = Signal()
         silhouette = Signal(roi_moments)
+        weights = Signal(weighted_layout(roi))
         # The centroid's first record of a frame is the frame's, the second the silhouette's:
         # the silhouette's pixels come from the ROI's pass through the shared threshold, which
         # starts only after the frame's last beat has left it, and the next frame's pixels wait
@@ -175,6 +182,8 @@ class System(wiring.Component):
         results = {"global": (self.moments, global_moments), "blob": (self.blob, blob),
                    "sky": (self.sky_limit, limit_seen), "captured": (self.captured, stored),
                    "silhouette": (self.moments, silhouette)}
+        if build.weights:
+            results["weights"] = (self.weights, weights)
         got = Signal(len(results) + 1)          # the last bit: the recall status
         index = {name: n for n, name in enumerate(results)}
         for n, (name, (port, target)) in enumerate(results.items()):
@@ -200,10 +209,14 @@ class System(wiring.Component):
             # An empty ROI is not segmented.
             m.d.sync += [got[index["silhouette"]].eq(1), got[-1].eq(1), silhouette.eq(0),
                          passes.eq(0), not_converged.eq(0)]
+            if build.weights:
+                m.d.sync += got[index["weights"]].eq(1)
 
         # --- after a good frame: measurement, filter, confirmation, next ROI ----------------------
-        numerator_bits = max(len(silhouette.sum_x) + F_POS + 2, len(blob.sum_x) + 2)
-        m.submodules.divider = divider = Divider(numerator_bits, len(blob.count) + 1)
+        numerator_bits = max(len(silhouette.sum_x) + F_POS + 2, len(blob.sum_x) + 2,
+                             len(weights.sum_x) + F_POS + 2 if build.weights else 0)
+        m.submodules.divider = divider = Divider(
+            numerator_bits, max(len(blob.count), len(weights.weight) if build.weights else 0) + 1)
         n_pixels = silhouette.count
         side = Mux(silhouette.xmax - silhouette.xmin > silhouette.ymax - silhouette.ymin,
                    silhouette.xmax - silhouette.xmin, silhouette.ymax - silhouette.ymin)
@@ -235,8 +248,21 @@ class System(wiring.Component):
         # The silhouette's Σ·2^(F_POS+1) + n: n fits below the shifted sum, so no adder.
         assert len(silhouette.count) <= F_POS + 1
 
-        def silhouette_numerator(total):
-            return Cat(silhouette.count, C(0, F_POS + 1 - len(silhouette.count)), total)
+        # The measurement divides Σ·2^(F_POS+1) + n by 2·n (rounded half up), with the weighted
+        # Σw·x and Σw in place of Σx and n when the configuration asks and the weights sum above 0.
+        use_weights = (cfg.weighted & (weights.weight != 0)) if build.weights else C(0)
+
+        def measure(axis):
+            total = getattr(silhouette, f"sum_{axis}")
+            binary = Cat(silhouette.count, C(0, F_POS + 1 - len(silhouette.count)), total)
+            if build.weights:
+                weighted = (getattr(weights, f"sum_{axis}") << (F_POS + 1)) + weights.weight
+                m.d.comb += [divider.numerator.eq(Mux(use_weights, weighted, binary)),
+                             divider.denominator.eq(Mux(use_weights, weights.weight,
+                                                        n_pixels) << 1)]
+            else:
+                m.d.comb += [divider.numerator.eq(binary), divider.denominator.eq(n_pixels << 1)]
+            m.d.comb += divider.start.eq(1)
 
         # x and y are placed in turn by one adder: the ROI's origin plus the quotient.
         origin = Signal.like(stored.x)
@@ -310,9 +336,7 @@ class System(wiring.Component):
                     with m.If(event.p.kind == EventKind.DROP):
                         m.next = _State.DROP
                     with m.Elif(measured):
-                        m.d.comb += [divider.start.eq(1),
-                                     divider.numerator.eq(silhouette_numerator(silhouette.sum_x)),
-                                     divider.denominator.eq(n_pixels << 1)]
+                        measure("x")
                         m.next = _State.MEASURE_X
                     with m.Else():
                         m.next = _State.FILTER
@@ -328,9 +352,7 @@ class System(wiring.Component):
                 m.d.comb += origin.eq(stored.x)
                 with m.If(~divider.busy):
                     m.d.sync += x.eq(placed)
-                    m.d.comb += [divider.start.eq(1),
-                                 divider.numerator.eq(silhouette_numerator(silhouette.sum_y)),
-                                 divider.denominator.eq(n_pixels << 1)]
+                    measure("y")
                     m.next = _State.MEASURE_Y
             with m.State(_State.MEASURE_Y):
                 m.d.comb += origin.eq(stored.y)

@@ -3,7 +3,8 @@
 Host bytes → :class:`~lanner.rtl.protocol.PacketDecoder` → the per-frame pipeline of
 ``docs/system.md`` (global threshold, then the local contrast on builds with it; gated centroid,
 blob candidate, chosen by the local contrast's peak score on those builds, and sky limit; one ROI capture of gray and marks; ROI segmentation with recall,
-through the same threshold and centroid once the frame is through them) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
+through the same threshold and centroid once the frame is through them, and on builds with the
+weights the silhouette's contrast-weighted sums) → :class:`~lanner.rtl.protocol.RecordEncoder` → record bytes,
 equal byte for byte to :class:`lanner.golden.top.Device`'s.
 
 The per-frame controller, :class:`~lanner.rtl.system.System` (the twin of
@@ -29,6 +30,7 @@ from .segment import RoiSegment
 from .stream import Broadcast, FrameMerge, Register, map_beats, pixel_layout
 from .system import System
 from .threshold import Polarity, SharedThreshold
+from .weighted import WeightedCentroid
 
 __all__ = ["Top"]
 
@@ -90,7 +92,8 @@ class Top(wiring.Component):
                                                             max_width=width_max,
                                                             max_height=height_max,
                                                             **checks)
-        m.submodules.roi_split = roi_split = Broadcast(pixel_layout(9))
+        # The ROI to the threshold, the recall's marker and, with the weights, their background.
+        m.submodules.roi_split = roi_split = Broadcast(pixel_layout(9), 3 if build.weights else 2)
         m.submodules.segment = segment = RoiSegment(max_roi=roi, standalone=False, **checks)
         # The centroid takes the frame's marks, then the silhouette (never at once: the
         # silhouette needs the whole frame through first).
@@ -115,7 +118,16 @@ class Top(wiring.Component):
         map_beats(m, binary.o[2], blobs.i)        # the mark and, with scores, the score
         m.d.comb += blobs.i.p.data[0].eq(Cat(binary.o[2].p.data[0][0],
                                              binary.o[2].p.data[0][9:]))
-        wiring.connect(m, segment.silhouette, centroid_in.i[1])
+        if build.weights:
+            # The silhouette to the centroid and to the weighted centroid's sums.
+            m.submodules.weighted = weighted = WeightedCentroid(max_roi=roi, **checks)
+            m.submodules.silhouette_split = silhouette_split = Broadcast(pixel_layout(1))
+            wiring.connect(m, segment.silhouette, silhouette_split.i)
+            wiring.connect(m, silhouette_split.o[0], centroid_in.i[1])
+            wiring.connect(m, silhouette_split.o[1], weighted.silhouette)
+            wiring.connect(m, roi_split.o[2], weighted.roi)
+        else:
+            wiring.connect(m, segment.silhouette, centroid_in.i[1])
         # The centroid's input is registered (timing: the Cynthion's critical path ran from the
         # threshold's handshake through the merge into the centroid's gate and sums); the
         # merge's source rides along in bit 1, so that each beat is gated as its source says.
@@ -140,6 +152,8 @@ class Top(wiring.Component):
                                  (system.captured, roi_capture.captured),
                                  (system.recall, segment.status)):
             wiring.connect(m, kernel_out, port)
+        if build.weights:
+            wiring.connect(m, weighted.o, system.weights)
         cfg = system.config
         m.d.comb += [
             threshold.window[0].eq(cfg.k_g), threshold.c[0].eq(cfg.c_g),
