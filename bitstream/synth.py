@@ -95,6 +95,7 @@ def kernel_table(max_width=2304, max_roi=128):
     from ..rtl.roi import RoiCapture
     from ..rtl.segment import RoiSegment
     from ..rtl.threshold import AdaptiveThreshold
+    from ..rtl.weighted import WeightedCentroid
 
     table = {f"threshold k={k}, max width {max_width}":
              (lambda k=k: AdaptiveThreshold(max_width=max_width, k=k), "threshold")
@@ -111,6 +112,8 @@ def kernel_table(max_width=2304, max_roi=128):
             (lambda: RoiCapture(bits=1, max_roi=max_roi, max_width=max_width), "roi"),
         f"recall, {max_roi}x{max_roi}": (lambda: Recall(max_width=max_roi, max_height=max_roi), "recall"),
         f"ROI segmentation k=7, {max_roi}x{max_roi}": (lambda: RoiSegment(k=7, max_roi=max_roi), "segment"),
+        f"weighted centroid, {max_roi}x{max_roi}":
+            (lambda: WeightedCentroid(max_roi=max_roi), "weighted"),
         "Kalman filter block": (KalmanFilter, "kalman"),
     })
     return table
