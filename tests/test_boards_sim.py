@@ -65,4 +65,4 @@ def test_a_configuration_beyond_the_build_is_refused_by_the_host():
                            r"not 15$"):
             session.configure(Config())
         assert len(sent) == 1               # the INFO request, no configuration
-        session.configure(Config(k_g=5, k_r=7, polarity_l=Polarity(0)))
+        session.configure(Config(k_g=5, k_r=7, polarity_l=Polarity(0), weighted=0))
