@@ -8,8 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from lanner.golden.protocol import (HEADER, PacketType, RecordType, decode_record, frame_packet,
-                                    packet, split_records)
+from lanner.golden.protocol import (HEADER, PacketType, RecordType, config_packet, decode_record,
+                                    frame_packet, packet, split_records)
+from lanner.golden.system import Config
 from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.sim.fast import FastModel, ModelError, build_library, first_difference
@@ -73,6 +74,21 @@ def test_rendered_encounter(model, encounter, clouds):
     golden = check(model, data)
     if encounter == "overtaking":
         assert sum(r.detected for r in results(golden)) > 20
+
+
+def test_weights_off_by_configuration(model):
+    """With ``weighted`` 0 both devices measure the binary centroid, and their measurements are
+    not the weighted ones: the field reaches the controller."""
+    camera = Camera(480, 270, 40.0)
+    frames = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f, _ in render_sequence(
+        ENCOUNTERS["overtaking"], camera, frames=30, fps=2.0, clouds="clear", seed=3)]
+    pixels = b"".join(frame_packet(f, n + 1) for n, f in enumerate(frames))
+    binary = check(model, config_packet(Config(weighted=0)) + pixels)
+
+    def measured(data):
+        return [(r.x, r.y) for r in results(data) if r.detected]
+
+    assert measured(binary) and measured(binary) != measured(Device().feed(pixels))
 
 
 def test_bundled_real_frame(model):
