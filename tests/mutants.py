@@ -205,7 +205,7 @@ MUTANTS = [
            ("tests/test_top_sim.py", "-k", "weights_off")),
     Mutant("gateware controller: a zero weight divides", "rtl/system.py",
            "use_weights = (cfg.weighted & (weights.weight != 0))", "use_weights = cfg.weighted",
-           ("tests/test_top_sim.py",)),
+           ("tests/test_top_sim.py", "-k", "without_weight")),
     Mutant("gateware blobs: a run's peak misses the pixel at a line's end", "rtl/blobs.py",
            "m.d.comb += event.peak.eq(Mux(pixel, peak_now, run_peak))",
            "m.d.comb += event.peak.eq(run_peak)",
