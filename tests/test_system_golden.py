@@ -7,12 +7,15 @@ import cv2
 import numpy as np
 import pytest
 
-from lanner.golden.centroid import Moments
-from lanner.golden.contrast import score
+from lanner.golden.centroid import Moments, centroid
+from lanner.golden.contrast import contrast, score
 from lanner.golden.kalman import F_POS, Params, Prediction
 from lanner.golden.roi import Window
-from lanner.golden.system import Config, Flags, Record, Status, System, run
-from lanner.golden.threshold import Polarity
+from lanner.golden.segment import segment
+from lanner.golden.system import (CONTRAST_CELL, CONTRAST_DISTANCE, Config, Flags, Record, Status,
+                                  System, run)
+from lanner.golden.threshold import Polarity, adaptive_threshold
+from lanner.golden.weighted import weighted_moments
 from lanner.host.data import demo_frame_path
 from synthetic import colour, moving_target
 
@@ -139,6 +142,62 @@ def test_rejection_at_the_blob_max_bound():
     assert run(frames, Config(blob_max=side + 1))[1].measured
     bound = run(frames, Config(blob_max=side))[1]
     assert not bound.measured and bound.flags & Flags.REJECTED
+
+
+def measurements(image, record, cfg):
+    """A record's binary and weighted measurements (x, y) in F_POS fraction bits, by hand from
+    the operators' definitions on its frame and ROI; the weighted one None when Σw = 0."""
+    binary = adaptive_threshold(image, cfg.k_g, cfg.c_g, cfg.polarity)
+    if cfg.polarity_l:
+        binary |= contrast(image, CONTRAST_CELL, CONTRAST_DISTANCE, cfg.c_l, cfg.polarity_l)
+    x0, y0, w, h = record.roi
+    gray_roi, marker_roi = image[y0:y0 + h, x0:x0 + w], binary[y0:y0 + h, x0:x0 + w]
+    silhouette = segment(gray_roi, marker_roi, cfg.k_r, cfg.c_r, cfg.max_passes).silhouette
+    moments = centroid(silhouette)
+    assert moments == record.silhouette
+    weights = weighted_moments(gray_roi, marker_roi, silhouette)
+
+    def fixed(origin, total, n):     # origin + total / n, rounded half up
+        return (origin << F_POS) + (2 * (total << F_POS) + n) // (2 * n)
+
+    plain = fixed(x0, moments.sum_x, moments.count), fixed(y0, moments.sum_y, moments.count)
+    if not weights.weight:
+        return plain, None
+    return plain, (fixed(x0, weights.sum_x, weights.weight), fixed(y0, weights.sum_y, weights.weight))
+
+
+@pytest.mark.parametrize("weighted", [1, 0])
+def test_the_measurement_is_the_weighted_or_the_binary_centroid(weighted):
+    """A cross with a faint right wingtip: the binary centroid counts the tip's pixels as the
+    core's, the weighted one (docs/system.md step 8) by their contrast, so the two differ."""
+    frames, truth = moving_target(frames=8)
+    for frame, (x, y) in zip(frames, truth):
+        frame[y, x + 3:x + 5] = 140
+    cfg = Config(weighted=weighted)
+    detected = [(frame, r) for frame, r in zip(frames, run(frames, cfg)) if r.detected]
+    assert len(detected) >= 4
+    for frame, record in detected:
+        plain, weighted_xy = measurements(frame, record, cfg)
+        assert weighted_xy not in (None, plain)
+        assert (record.x, record.y) == (weighted_xy if weighted else plain)
+
+
+def test_a_silhouette_at_the_background_level_is_measured_by_its_binary_centroid():
+    """A sky ramp darkening to the right and a cross near the left edge, where the ROI is cut
+    by the frame at column 0: the ROI's background (the mean of its unmarked pixels) is the
+    sky's level at the ROI's middle column 14, 207, and a target at that level stands out from
+    its own sky (231) but weighs nothing: Σw = 0, so the binary centroid stands."""
+    ramp = (249 - 3 * np.arange(64)).astype(np.uint8)
+    frame = np.tile(ramp, (60, 1))
+    frame[30, 2:9] = frame[29:32, 6] = 207      # the left arm longer: the centroid off-column
+    cfg = Config(polarity=Polarity.DARK, polarity_l=Polarity(0), sky_density=0)
+    records = run([frame] * 6, cfg)
+    assert records[-1].detected
+    for record in records:
+        if record.detected:
+            plain, weighted_xy = measurements(frame, record, cfg)
+            assert weighted_xy is None and (record.x, record.y) == plain
+            assert record.x % (1 << F_POS)
 
 
 def test_an_unconfirmed_track_reports_nothing():
