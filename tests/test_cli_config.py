@@ -130,8 +130,10 @@ def test_usb_takes_the_build_from_the_device(frames, tmp_path, monkeypatch, caps
     for args, message in [
             (["--set", "k_g=9"], "the configuration does not fit the device's build: k_g must be "
                                  "an odd integer from 3 to 7 (max_window 7), not 9"),
+            (["--set", "weighted=1"], "the configuration does not fit the device's build: weighted "
+                                      "must be an integer from 0 to 0 (weights 0), not 1"),
             (["--board", "ecpix5-85f"], "the device's build (frames to 640x512, ROI 64, window 7, "
-                                       "no local contrast) "
+                                       "no local contrast, binary centroid) "
                                        "is not ecpix5-85f's (frames to 2304x2304")]:
         assert main(["run", str(folder), "--backend", "usb", *args, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()

@@ -68,25 +68,27 @@ def test_the_documented_defaults_are_config_s():
 
 
 def documented_builds():
-    """``{board: (max_width, max_height, max_roi, max_window, contrast, config)}`` of
+    """``{board: (max_width, max_height, max_roi, max_window, contrast, weights, config)}`` of
     docs/protocol.md's table of builds; a row names its boards as ``--board NAME``, its local
-    contrast is ``yes`` (3) or ``no`` (0), and its configuration is ``Config()`` or ``Config()``
-    with `name` value, ... (the documented defaults, changed)."""
+    contrast is ``yes`` (3) or ``no`` (0), its weighted centroid ``yes`` (1) or ``no`` (0), and
+    its configuration is ``Config()`` or ``Config()`` with `name` value, ... (the documented
+    defaults, changed)."""
     text = (DOCS / "protocol.md").read_text()
-    section = text.split("| build | frames | ROI | window | local contrast | default "
-                         "configuration |", 1)[1]
+    section = text.split("| build | frames | ROI | window | local contrast | weighted centroid "
+                         "| default configuration |", 1)[1]
     defaults = documented_defaults()
     found = {}
     for line in section.split("\n\n", 1)[0].strip().splitlines()[1:]:
-        name, frames, roi, window, contrast, config = (cell.strip()
-                                                       for cell in line.strip("| ").split("|"))
+        name, frames, roi, window, contrast, weights, config = (
+            cell.strip() for cell in line.strip("| ").split("|"))
         contrast = {"yes": 3, "no": 0}[contrast.split(" ")[0]]
+        weights = {"yes": 1, "no": 0}[weights.split(" ")[0]]
         width, height = (int(v) for v in frames.split("×"))
         assert config.startswith("`Config()`"), line
         changed = {key: int(value) for key, value in re.findall(r"`(\w+)` (-?\d+)", config)}
         assert set(changed) <= set(defaults), line
         for board in re.findall(r"`--board ([\w-]+)`", name):
-            found[board] = (width, height, int(roi), int(window), contrast,
+            found[board] = (width, height, int(roi), int(window), contrast, weights,
                             {**defaults, **changed})
     return found
 
@@ -131,10 +133,10 @@ def test_power_on_configuration_per_board(board):
     with (``Build.config``: the gateware's configuration register and the golden device start
     with it, and INFO reports it) as docs/protocol.md's table gives them."""
     from lanner.bitstream.boards import TARGETS
-    width, height, roi, window, contrast, documented = documented_builds()[board]
+    width, height, roi, window, contrast, weights, documented = documented_builds()[board]
     build = TARGETS[board].build
     assert build.sizes() == {"max_width": width, "max_height": height, "max_roi": roi,
-                             "max_window": window, "contrast": contrast}
+                             "max_window": window, "contrast": contrast, "weights": weights}
     assert hardware_builds()[board] == (width, height, window, roi), "docs/hardware.md differs"
     assert build.config == expected_config(documented)
     device = Device(build)
@@ -148,5 +150,5 @@ def test_the_default_build_is_documented():
     """``DEFAULT_BUILD`` (golden and sim backends without a board): docs/protocol.md's first
     row, ``Config()`` with windows up to 15."""
     assert DEFAULT_BUILD.sizes() == dict(max_width=2304, max_height=2304, max_roi=128,
-                                         max_window=15, contrast=3)
+                                         max_window=15, contrast=3, weights=1)
     assert DEFAULT_BUILD.config == Config() == expected_config(documented_defaults())
