@@ -5,7 +5,7 @@ drifts from its document fails here even when golden and gateware drift together
 
 import pytest
 
-from lanner.golden.kalman import Kalman, Params
+from lanner.golden.kalman import F_POS, Kalman, Params
 from lanner.golden.protocol import RESULT, encode_record
 from lanner.golden.system import System
 from lanner.golden.top import Device
@@ -37,11 +37,19 @@ def test_device_vectors():
 
 def test_the_vectors_cover_the_rules():
     """The vectors are worth freezing only if they reach the rules: every track status, every
-    flag, detections, saturation."""
+    flag, detections, saturation, in every sequence a detection, and weighted centroids that
+    are not the binary ones (docs/system.md step 8)."""
     records = [r for *_, rs in system_vectors() for r in rs]
     column = {name: [r[FIELDS.index(name)] for r in records] for name in FIELDS}
     assert set(column["status"]) == {0, 1, 2, 3}
     assert {f & bit for f in column["flags"] for bit in (1, 4)} == {0, 1, 4}
     assert any(column["detected"]) and not all(column["detected"])
+    for name, _, _, _, rows in system_vectors():
+        detected = [dict(zip(FIELDS, r)) for r in rows if r[FIELDS.index("detected")]]
+        assert detected, f"{name}: no detection"
+        binary = [tuple((r[f"roi.{a}"] << F_POS) + (2 * (r[f"silhouette.sum_{a}"] << F_POS)
+                                                     + r["silhouette.count"])
+                        // (2 * r["silhouette.count"]) for a in "xy") for r in detected]
+        assert any((r["x"], r["y"]) != b for r, b in zip(detected, binary)), name
     predictions = [p for v in kalman_vectors() for p in v["predictions"]]
     assert {p[6] for p in predictions} == {0, 1, 2, 3} and any(p[8] for p in predictions)

@@ -15,11 +15,13 @@ derived from the model it checks cannot fail. What it computes:
   (``fractions.Fraction``) and rounded to each documented format as the page says: every product
   ``a·b / 2^s`` rounded half up, the reciprocal ``(2³² − 1) // S`` truncated, every result
   clamped to its word with the axis's flag, a variance below zero floored silently.
-* ``system_vectors.npz``: two frame sequences (gray and colour frames, horizons, a lost and
+* ``system_vectors.npz``: three frame sequences (gray and colour frames, horizons, a lost and
   reacquired track, clutter) and their records under ``docs/system.md``'s rules, every operator
   from its oracle library: OpenCV's colour conversion, adaptive threshold, connected components,
   moments and closing; the recall wave as ``golden/recall.py``'s docstring and
-  ``docs/kernels.md`` define it, pixel by pixel in raster order.
+  ``docs/kernels.md`` define it, pixel by pixel in raster order; the contrast-weighted centroid
+  as ``golden/weighted.py``'s docstring and ``docs/system.md`` step 8 define it, in exact
+  fractions.
 * ``device_vectors.npz``: a host byte stream (a configuration, an INFO, gray and colour frames,
   a corrupted frame, stray bytes, a packet of another protocol version, a reset) for the default
   build and the device's answer, encoded from ``docs/protocol.md``'s tables (protocol version 3)
@@ -146,7 +148,7 @@ def kalman_sequences(rng):
 # --- Per-frame system (docs/system.md) --------------------------------------------------------
 
 DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 7, "polarity_l": 3, "k_r": 7,
-                  "c_r": 8, "margin": 20,
+                  "c_r": 8, "weighted": 1, "margin": 20,
                   "max_passes": 32, "blob_max": 96, "blob_min": 3, "sky_margin": 8,
                   "sky_density": 20, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
 EMPTY = (0,) * 7
@@ -249,6 +251,20 @@ def round_div(numerator, denominator):
     return math.floor(Fraction(numerator, denominator) + Fraction(1, 2))
 
 
+def weighted_sums(gray, marker, silhouette):
+    """(Σw, Σw·x, Σw·y) of the silhouette in ROI coordinates: the background is the mean gray
+    of the unmarked pixels rounded half up (0 when all are marked), each pixel weighs its gray's
+    distance above it (bright) or below it (dark), cut at 0, and the polarity of the larger Σw
+    counts alone, bright on a tie."""
+    clear = gray[~marker].astype(int)
+    level = round_div(int(clear.sum()), clear.size) if clear.size else 0
+    ys, xs = np.nonzero(silhouette)
+    values = gray[ys, xs].astype(int) - level
+    sums = [(int(w.sum()), int((w * xs).sum()), int((w * ys).sum()))
+            for w in (np.clip(values, 0, None), np.clip(-values, 0, None))]
+    return max(sums, key=lambda s: s[0])       # max keeps the first (bright) on a tie
+
+
 def window_around(cx, cy, wing, margin, max_roi):
     half = min(wing // 2 + margin, (max_roi - 1) // 2)
     return (cx - half, cy - half, 2 * half + 1, 2 * half + 1)
@@ -296,15 +312,16 @@ class System:
         blob = select(in_gate, cfg["blob_max"], cfg["blob_min"], score)
         roi = clamp((x, y, w, h), gray.shape, self.max_roi)
 
-        flags, passes, silhouette = 0, 0, EMPTY
+        flags, passes, silhouette, weights = 0, 0, EMPTY, (0, 0, 0)
         if roi[2] and roi[3]:
             rx, ry, rw, rh = roi
             mask = threshold(gray[ry:ry + rh, rx:rx + rw], cfg["k_r"], cfg["c_r"], 3)
             mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE,
                                     np.ones((3, 3), np.uint8)) > 0
-            image_roi, passes, converged = recall(b1[ry:ry + rh, rx:rx + rw].copy(), mask,
-                                                  cfg["max_passes"])
+            marker = b1[ry:ry + rh, rx:rx + rw]
+            image_roi, passes, converged = recall(marker.copy(), mask, cfg["max_passes"])
             silhouette = moments(image_roi)
+            weights = weighted_sums(gray[ry:ry + rh, rx:rx + rw], marker, image_roi)
             flags |= 0 if converged else 1
         measured = silhouette[0] > 0
         if measured and max(silhouette[4] - silhouette[3],
@@ -312,9 +329,10 @@ class System:
             measured, flags = False, flags | 4
         z = None
         if measured:
-            n = silhouette[0]
-            z = ((roi[0] << F_POS) + round_div(silhouette[1] << F_POS, n),
-                 (roi[1] << F_POS) + round_div(silhouette[2] << F_POS, n),
+            # The weighted centroid when chosen and Σw > 0, else the binary one.
+            n, sum_x, sum_y = weights if cfg["weighted"] and weights[0] else silhouette[:3]
+            z = ((roi[0] << F_POS) + round_div(sum_x << F_POS, n),
+                 (roi[1] << F_POS) + round_div(sum_y << F_POS, n),
                  (silhouette[4] - silhouette[3] + 1) << F_POS)
         prediction = self.tracker.step(z)
         if prediction[8]:
@@ -369,10 +387,11 @@ def tint(gray, rng):
 def system_sequences(rng):
     """(name, config, frames, horizons) of the three system sequences."""
     # 1. Default configuration: acquisition, confirmation, tracking, a short gap, colour frames.
-    #    200 columns: the cross's 9 pixels are not a dense row (sky_density 20: 10 pixels).
+    #    320 columns: the cross's row, 10 marks with the local contrast's, is not a dense row
+    #    (sky_density 20: 16 pixels; at 200 columns it was, and the sequence never acquired).
     frames, horizons = [], []
     for t in range(14):
-        image = sky_frame(rng, (72, 200))
+        image = sky_frame(rng, (72, 320))
         if t not in (8, 9):
             cross(image, 30 + 5 * t, 30 + t // 2)
         frames.append(tint(image, rng) if t in (3, 11) else image)
@@ -415,15 +434,15 @@ def system_sequences(rng):
 # --- Device on its byte streams (docs/protocol.md) --------------------------------------------
 
 HEADER = struct.Struct("<4sBBHHHhIH")
-CONFIG = struct.Struct("<BhBBBBhBBBHBBBBIIIIIB")
+CONFIG = struct.Struct("<BhBBBBhBBBBHBBBBIIIIIB")
 MOMENTS = "IQQHHHH"
 RESULT = struct.Struct("<IBB" + MOMENTS + MOMENTS + "H" + "HHHH" + "B" + MOMENTS + "BB" + "iii"
                        + "iiiIIIBBB")
 NO_HORIZON = -32768
 VERSION = 3
 #: The default build (docs/protocol.md): frames to 2304 x 2304, ROI 128, window 15, the local
-#: contrast; INFO's sizes.
-BUILD = struct.pack("<HHHBB", 2304, 2304, 128, 15, 3)
+#: contrast, the weighted centroid; INFO's sizes.
+BUILD = struct.pack("<HHHBBB", 2304, 2304, 128, 15, 3, 1)
 
 
 def crc16(data):
@@ -447,8 +466,9 @@ def frame_packet(image, seq, horizon=None):
 def config_payload(config):
     k = config["kalman"]
     return CONFIG.pack(*(config[name] for name in (
-        "k_g", "c_g", "polarity", "c_l", "polarity_l", "k_r", "c_r", "margin", "max_passes",
-        "blob_max", "blob_min", "sky_margin", "sky_density", "confirm_n", "confirm_m")),
+        "k_g", "c_g", "polarity", "c_l", "polarity_l", "k_r", "c_r", "weighted", "margin",
+        "max_passes", "blob_max", "blob_min", "sky_margin", "sky_density", "confirm_n",
+        "confirm_m")),
         *(k[name] for name in ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit")))
 
 
@@ -460,7 +480,8 @@ def record(magic, seq, payload=b""):
 def device_vectors(sequence):
     """The host stream and the device's answer, built packet by packet."""
     _, config, frames, horizons = sequence
-    config = dict(config, k_g=11, c_g=16, c_r=6, c_l=12, polarity_l=1)
+    # The binary centroid here, the weighted one in the system vectors: both ways on the wire.
+    config = dict(config, k_g=11, c_g=16, c_r=6, c_l=12, polarity_l=1, weighted=0)
     stream, answer = bytearray(), bytearray()
     system = System(config)
 
