@@ -31,6 +31,7 @@ NEAR_TIES = ("tests/test_threshold_amaranth.py", "-k", "near_ties")
 FAST_GOLDEN = ("tests/test_fast_golden.py", "tests/test_vectors_golden.py")
 BLOB_TIES = ("tests/test_blobs_amaranth.py", "-k", "tie_breaks")
 CONTRAST_TIES = ("tests/test_contrast_amaranth.py", "-k", "near_ties")
+WEIGHTED_GOLDEN = ("tests/test_weighted_golden.py", *SYSTEM_GOLDEN)
 
 MUTANTS = [
     # --- golden: Kalman rounding (issue #23: only the gateware twin caught these) -------------
@@ -141,8 +142,8 @@ MUTANTS = [
     Mutant("system: colour frames converted with R and B swapped", "golden/system.py",
            "image = stages.gray(image)", "image = stages.gray(image[..., ::-1])", SYSTEM_GOLDEN),
     Mutant("system: centroid measurement truncated, not rounded", "golden/system.py",
-           "x = (stored.x << F_POS) + _round_div(silhouette.sum_x << F_POS, n)",
-           "x = (stored.x << F_POS) + (silhouette.sum_x << F_POS) // n", SYSTEM_GOLDEN),
+           "x = (stored.x << F_POS) + _round_div(sum_x << F_POS, n)",
+           "x = (stored.x << F_POS) + (sum_x << F_POS) // n", SYSTEM_GOLDEN),
     Mutant("system: ROI one pixel larger on each side", "golden/system.py",
            "half = min(wing_px // 2 + margin, (max_roi - 1) // 2)",
            "half = min(wing_px // 2 + margin + 1, (max_roi - 1) // 2)", SYSTEM_GOLDEN),
@@ -155,6 +156,26 @@ MUTANTS = [
     Mutant("confirmation: needs more than confirm_n measurements", "golden/confirm.py",
            'bin(self.history).count("1") >= self.n)', 'bin(self.history).count("1") > self.n)',
            ("tests/test_confirm_golden.py", *SYSTEM_GOLDEN)),
+    # --- golden: the contrast-weighted centroid ------------------------------------------------
+    Mutant("weighted: the background over every pixel, not the unmarked ones", "golden/weighted.py",
+           "outside = ~marker_roi", "outside = np.ones_like(marker_roi)", WEIGHTED_GOLDEN),
+    Mutant("weighted: the background truncated, not rounded half up", "golden/weighted.py",
+           "return (2 * int(gray_roi[outside].sum(dtype=np.int64)) + count) // (2 * count)",
+           "return int(gray_roi[outside].sum(dtype=np.int64)) // count", WEIGHTED_GOLDEN),
+    Mutant("weighted: a tie goes to the dark polarity", "golden/weighted.py",
+           "bright if bright[0] >= dark[0] else dark", "bright if bright[0] > dark[0] else dark",
+           WEIGHTED_GOLDEN),
+    Mutant("weighted: the other polarity's weights not cut at 0", "golden/weighted.py",
+           "(np.maximum(values, 0), np.maximum(-values, 0))", "(values, -values)",
+           WEIGHTED_GOLDEN),
+    Mutant("system: the weighted centroid with weighted=0 too", "golden/system.py",
+           "            if cfg.weighted:\n", "            if True:\n", WEIGHTED_GOLDEN),
+    Mutant("system: the weighted centroid even when the weights sum to 0", "golden/system.py",
+           "                if weights.weight:\n", "                if True:\n", WEIGHTED_GOLDEN),
+    Mutant("config: weighted default 0 instead of 1", "golden/system.py",
+           "weighted: int = 1", "weighted: int = 0", ("tests/test_defaults.py",)),
+    Mutant("build: the default build without the weighted centroid", "golden/build.py",
+           "weights: int = 1", "weights: int = 0", ("tests/test_defaults.py",)),
     # --- golden: the device and its bytes --------------------------------------------------------
     Mutant("protocol: CRC-16 starts from 0", "golden/protocol.py",
            "def crc16(data, crc=0xFFFF):", "def crc16(data, crc=0x0000):",
