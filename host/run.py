@@ -439,10 +439,13 @@ def _loop(source, scenario, transport, records, video_file, summary, hfov, kind,
                         raise InputError(f"{source.name}: {error}") from None
                 dt = frame.time - previous.time if source.live and previous else None
                 record.update(threat.step(record, own, dt))
-            records.write(record)
+            # A record written is a record counted: a signal during the write (deferred to
+            # its end) must not fall between the two.
+            with stop.deferred():
+                records.write(record)
+                summary.add(record)
             if video_file:
                 video_file.add(frame.image, record)
-            summary.add(record)
             previous = frame
             _progress(summary.frames, source.count)
     except ProtocolError as error:
