@@ -91,6 +91,9 @@ CONFIG_FIELDS = (
     Field("weighted", "bool", "the measurement: 1 the silhouette's contrast-weighted centroid, "
           "0 its binary centroid", 0, "weights"),
     Field("margin", "u8", "ROI margin around the wingspan, px"),
+    Field("growth", "u8", "while a track exists, a silhouette as wide or tall as 2 × the "
+          "predicted wingspan (at least this) + this is no measurement, px (128 and more: only "
+          "`blob_max`)"),
     Field("max_passes", "u8", "recall pass cap", 1),
     Field("blob_max", "u8", "a candidate blob or silhouette is narrower and lower than this, px",
           1),
@@ -130,7 +133,7 @@ RESULT_FIELDS = (
     Field("frame", "u32", "frame number since the last configuration or reset (mod 2³²)"),
     Field("status", "u8", "0 acquiring, 1 tracking, 2 coasting, 3 lost"),
     Field("flags", "u8", "bit 0 recall not converged, bit 1 Kalman saturated, bit 2 silhouette "
-          "rejected (wider than `blob_max`)"),
+          "rejected (wider than `blob_max`, or than the track's `growth` allows)"),
     *_moments("global_moments", "gated binary image"),
     *_moments("blob", "selected candidate blob (zeros: none)"),
     Field("sky", "u16", "rows 0 .. sky − 1 were inside the gates"),

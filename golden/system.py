@@ -13,7 +13,9 @@ Choices this model fixes (``docs/system.md``):
   in 16 fraction bits: ``x = (x0 << 16) + (Σx · 2¹⁶ + n/2) // n`` (rounded half up), or with
   ``weighted`` its contrast-weighted centroid (:mod:`~lanner.golden.weighted`: Σw·x and Σw in
   place of Σx and n) when its weights sum above 0. A silhouette wider or taller than
-  ``blob_max`` is no measurement (it is clutter the ROI grew into).
+  ``blob_max`` is no measurement (it is clutter the ROI grew into), nor, while a track exists,
+  one as wide or tall as twice the predicted wingspan (at least ``growth``) plus ``growth``: an
+  aircraft's image grows by a few per cent a frame, a cloud's silhouette jumps.
 * The sky limit: rows at or below ``limit - sky_margin`` are outside every gate and every ROI.
   ``limit`` is the horizon row the host computes from attitude data, or, without it, the first
   densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`).
@@ -105,7 +107,7 @@ class Flags(enum.IntFlag):
     NONE = 0
     NOT_CONVERGED = 1    # the recall wave hit its pass cap
     SATURATED = 2        # a Kalman result was clamped
-    REJECTED = 4         # the silhouette was larger than blob_max: no measurement
+    REJECTED = 4         # the silhouette was too large (blob_max, growth): no measurement
 
 
 class Config(NamedTuple):
@@ -120,6 +122,8 @@ class Config(NamedTuple):
     weighted : 1: the measurement is the silhouette's contrast-weighted centroid, 0: its binary
         centroid (a build without the weights takes only 0).
     margin : ROI margin around the wingspan, px.
+    growth : while a track exists, a silhouette as wide or tall as twice the predicted wingspan
+        (at least this) plus this is no measurement, px (128 and more: only ``blob_max``).
     max_passes : recall pass cap.
     blob_max, blob_min : largest side of a candidate blob and of a silhouette, px; fewest pixels
         of a candidate blob.
@@ -139,6 +143,7 @@ class Config(NamedTuple):
     c_r: int = 8
     weighted: int = 1
     margin: int = 20
+    growth: int = 8
     max_passes: int = MAX_PASSES
     blob_max: int = 96
     blob_min: int = 3
@@ -233,6 +238,7 @@ class System:
         self.frame = 0
         self.window = Window(0, 0, 0, 0)   # no ROI before the first frame
         self.tracking = False
+        self.span = 0                       # the predicted wingspan, px, while tracking
         self.sky_estimate = None            # from the previous frame
         self.confirmation = Confirmation(config.confirm_n, config.confirm_m)
 
@@ -284,8 +290,11 @@ class System:
             if not seg.converged:
                 flags |= Flags.NOT_CONVERGED
         measured = silhouette.count > 0
+        largest = cfg.blob_max
+        if self.tracking:
+            largest = min(largest, 2 * max(self.span, cfg.growth) + cfg.growth)
         if measured and max(silhouette.xmax - silhouette.xmin,
-                            silhouette.ymax - silhouette.ymin) >= cfg.blob_max:
+                            silhouette.ymax - silhouette.ymin) >= largest:
             measured = False
             flags |= Flags.REJECTED
         x = y = wing = 0
@@ -309,9 +318,9 @@ class System:
         # The next frame's ROI and gate, fixed now.
         half_px = 1 << (F_POS - 1)
         if self.tracking:
+            self.span = max((prediction.wing + half_px) >> F_POS, 0)
             self.window = _square((prediction.x + half_px) >> F_POS, (prediction.y + half_px) >> F_POS,
-                                  max((prediction.wing + half_px) >> F_POS, 0), cfg.margin,
-                                  self.max_roi)
+                                  self.span, cfg.margin, self.max_roi)
         elif blob is not None:
             self.window = _square(_round_div(blob.sum_x, blob.count),
                                   _round_div(blob.sum_y, blob.count),

@@ -218,9 +218,19 @@ class System(wiring.Component):
         m.submodules.divider = divider = Divider(
             numerator_bits, max(len(blob.count), len(weights.weight) if build.weights else 0) + 1)
         n_pixels = silhouette.count
+        # The next ROI's centre and side: the prediction's while a track exists (the span then is
+        # the predicted wingspan), else the blob candidate's.
+        centre_x = Signal(signed(20))
+        centre_y = Signal(signed(20))
+        span = Signal(signed(20))
         side = Mux(silhouette.xmax - silhouette.xmin > silhouette.ymax - silhouette.ymin,
                    silhouette.xmax - silhouette.xmin, silhouette.ymax - silhouette.ymin)
-        rejected = (n_pixels != 0) & (side >= cfg.blob_max)
+        # While a track exists, the largest silhouette is also 2·max(span, growth) + growth, span
+        # being the predicted wingspan the ROI was centred with (docs/system.md step 8): fixed
+        # with the frame's ROI, before this frame's prediction moves the span.
+        grown = (Mux(span > cfg.growth, span, cfg.growth) << 1) + cfg.growth
+        largest = Signal.like(cfg.blob_max)
+        rejected = (n_pixels != 0) & (side >= largest)
         measured = (n_pixels != 0) & ~rejected
         x = Signal(signed(32))
         y = Signal(signed(32))
@@ -236,9 +246,6 @@ class System(wiring.Component):
         flags = _flags({Flags.NOT_CONVERGED: not_converged,
                         Flags.SATURATED: prediction.saturated != 0, Flags.REJECTED: rejected})
         next_window = Signal(windows)
-        centre_x = Signal(signed(20))
-        centre_y = Signal(signed(20))
-        span = Signal(signed(20))
 
         def rounded(value):
             """``(value + 2**(F_POS - 1)) >> F_POS``, as an increment of the upper half: no carry
@@ -318,6 +325,8 @@ class System(wiring.Component):
                 with m.Elif(event.valid & (kind == EventKind.FRAME)):
                     m.d.comb += event.ready.eq(1)
                     m.d.sync += [sky.eq(sky_now), self.roi.eq(cut), got.eq(0),
+                                 largest.eq(Mux(tracking & (grown < cfg.blob_max), grown,
+                                                cfg.blob_max)),
                                  gate.eq(Mux(tracking, cut.as_value(),
                                              Cat(C(0, len(gate.x)), C(0, len(gate.y)),
                                                  head.width[:len(gate.w)],
