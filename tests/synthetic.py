@@ -66,3 +66,22 @@ def write_frames(folder, images):
     for n, image in enumerate(images):
         cv2.imwrite(str(folder / f"f{n:03d}.png"), image)
     return folder
+
+
+def cross_with_block(width, frames=10, at=7, seed=5):
+    """A small tracked cross (a 7-9 px silhouette) moving right over a flat sky, and at frame
+    ``at`` a block ``width`` px long joined to its arm: the silhouette the growth rule judges
+    (``docs/system.md`` step 8: 15 px makes it 24 px wide, kept only by the rule's floor; 25 px
+    makes it 28, rejected)."""
+    rng = np.random.default_rng(seed)
+    images = []
+    for t in range(frames):
+        image = np.clip(170 + rng.normal(0, 2, (64, 96)), 0, 255).astype(np.uint8)
+        x, y = 20 + 3 * t, 30
+        image[y, x - 2:x + 3] = 90
+        image[y - 1:y + 2, x] = 90
+        image[y + 1, x - 2] = 90
+        if t == at:
+            image[y - 1:y + 2, x + 3:x + 3 + width] = 90
+        images.append(image)
+    return images

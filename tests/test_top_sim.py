@@ -15,8 +15,8 @@ from lanner.golden.top import Device
 from lanner.host.scene import ENCOUNTERS, Camera, render_sequence
 from lanner.sim.fast import FastModel, ModelError, build_library, first_difference
 from packet_streams import packet_stream
-from synthetic import colour, moving_target
-from vectors import device_vectors
+from synthetic import colour, cross_with_block, moving_target
+from vectors import device_vectors, system_vectors
 
 ASSET = Path(__file__).resolve().parents[1] / "host" / "assets" / "V_AIRPLANE_012_f100.png"
 CLIPS = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "halmstad" / "dev" / "clips"
@@ -98,6 +98,24 @@ def test_a_silhouette_without_weight_measures_its_binary_centroid(model):
     golden = check(model, config_packet(config) + b"".join(
         frame_packet(np.zeros((40, 40), np.uint8), n + 1) for n in range(6)))
     assert [(r.x, r.y) for r in results(golden) if r.detected] == [(19.5 * 2 ** 16,) * 2] * 3
+
+
+@pytest.mark.parametrize("sequence", range(3))
+def test_system_vector_sequences(model, sequence):
+    """The frozen system sequences (their configurations, horizons, colour frames; the growth
+    rule's rejection, docs/system.md step 8) through both devices."""
+    _, config, frames, horizons, _ = system_vectors()[sequence]
+    check(model, config_packet(config) + b"".join(
+        frame_packet(f, n + 1, h) for n, (f, h) in enumerate(zip(frames, horizons))))
+
+
+@pytest.mark.parametrize("width", [15, 25])
+def test_growth_rule(model, width):
+    """A tracked cross's silhouette jumps (docs/system.md step 8): kept by the rule's floor
+    (15) or rejected (25), alike in both devices."""
+    records = results(check(model, b"".join(frame_packet(f, n, 60) for n, f in
+                                          enumerate(cross_with_block(width)))))
+    assert records[7].measured == (width == 15)
 
 
 def test_bundled_real_frame(model):

@@ -37,8 +37,8 @@ def test_device_vectors():
 
 def test_the_vectors_cover_the_rules():
     """The vectors are worth freezing only if they reach the rules: every track status, every
-    flag, detections, saturation, in every sequence a detection, and weighted centroids that
-    are not the binary ones (docs/system.md step 8)."""
+    flag, detections, saturation, in every sequence a detection, weighted centroids that are
+    not the binary ones and a silhouette the growth rule rejects (docs/system.md step 8)."""
     records = [r for *_, rs in system_vectors() for r in rs]
     column = {name: [r[FIELDS.index(name)] for r in records] for name in FIELDS}
     assert set(column["status"]) == {0, 1, 2, 3}
@@ -51,5 +51,10 @@ def test_the_vectors_cover_the_rules():
                                                      + r["silhouette.count"])
                         // (2 * r["silhouette.count"]) for a in "xy") for r in detected]
         assert any((r["x"], r["y"]) != b for r, b in zip(detected, binary)), name
+    # The growth rule (docs/system.md step 8): a silhouette under blob_max, rejected.
+    assert any(r[FIELDS.index("flags")] & 4 and max(
+        r[FIELDS.index("silhouette.xmax")] - r[FIELDS.index("silhouette.xmin")],
+        r[FIELDS.index("silhouette.ymax")] - r[FIELDS.index("silhouette.ymin")]) < config.blob_max
+        for _, config, _, _, rows in system_vectors() for r in rows)
     predictions = [p for v in kalman_vectors() for p in v["predictions"]]
     assert {p[6] for p in predictions} == {0, 1, 2, 3} and any(p[8] for p in predictions)

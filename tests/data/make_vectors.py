@@ -148,7 +148,7 @@ def kalman_sequences(rng):
 # --- Per-frame system (docs/system.md) --------------------------------------------------------
 
 DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 7, "polarity_l": 3, "k_r": 7,
-                  "c_r": 8, "weighted": 1, "margin": 20,
+                  "c_r": 8, "weighted": 1, "margin": 20, "growth": 8,
                   "max_passes": 32, "blob_max": 96, "blob_min": 3, "sky_margin": 8,
                   "sky_density": 20, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
 EMPTY = (0,) * 7
@@ -283,6 +283,7 @@ class System:
         self.cfg, self.max_roi = config, max_roi
         self.tracker = Tracker(**config["kalman"])
         self.frame, self.window, self.tracking = 0, (0, 0, 0, 0), False
+        self.span = 0       # the predicted wingspan the ROI was centred with, px
         self.sky_estimate, self.history, self.confirmed = None, 0, False
 
     def step(self, image, horizon=None):
@@ -324,8 +325,12 @@ class System:
             weights = weighted_sums(gray[ry:ry + rh, rx:rx + rw], marker, image_roi)
             flags |= 0 if converged else 1
         measured = silhouette[0] > 0
+        # While a track exists, no wider than 2 max(span, growth) + growth either.
+        largest = cfg["blob_max"]
+        if self.tracking:
+            largest = min(largest, 2 * max(self.span, cfg["growth"]) + cfg["growth"])
         if measured and max(silhouette[4] - silhouette[3],
-                            silhouette[6] - silhouette[5]) >= cfg["blob_max"]:
+                            silhouette[6] - silhouette[5]) >= largest:
             measured, flags = False, flags | 4
         z = None
         if measured:
@@ -346,9 +351,9 @@ class System:
 
         half = 1 << (F_POS - 1)
         if self.tracking:
+            self.span = max((prediction[2] + half) >> F_POS, 0)
             self.window = window_around((prediction[0] + half) >> F_POS, (prediction[1] + half) >> F_POS,
-                                        max((prediction[2] + half) >> F_POS, 0), cfg["margin"],
-                                        self.max_roi)
+                                        self.span, cfg["margin"], self.max_roi)
         elif blob is not None:
             self.window = window_around(round_div(blob[1], blob[0]), round_div(blob[2], blob[0]),
                                         blob[4] - blob[3] + 1, cfg["margin"], self.max_roi)
@@ -386,7 +391,8 @@ def tint(gray, rng):
 
 def system_sequences(rng):
     """(name, config, frames, horizons) of the three system sequences."""
-    # 1. Default configuration: acquisition, confirmation, tracking, a short gap, colour frames.
+    # 1. Default configuration: acquisition, confirmation, tracking, a short gap, colour frames,
+    #    a block the tracked cross touches (its silhouette wider than the growth rule allows).
     #    320 columns: the cross's row, 10 marks with the local contrast's, is not a dense row
     #    (sky_density 20: 16 pixels; at 200 columns it was, and the sequence never acquired).
     frames, horizons = [], []
@@ -394,6 +400,8 @@ def system_sequences(rng):
         image = sky_frame(rng, (72, 320))
         if t not in (8, 9):
             cross(image, 30 + 5 * t, 30 + t // 2)
+        if t == 6:
+            image[27:39, 65:95] = 90
         frames.append(tint(image, rng) if t in (3, 11) else image)
         horizons.append(None)
     first = ("default configuration", DEFAULT_CONFIG, frames, horizons)
@@ -434,7 +442,7 @@ def system_sequences(rng):
 # --- Device on its byte streams (docs/protocol.md) --------------------------------------------
 
 HEADER = struct.Struct("<4sBBHHHhIH")
-CONFIG = struct.Struct("<BhBBBBhBBBBHBBBBIIIIIB")
+CONFIG = struct.Struct("<BhBBBBhBBBBBHBBBBIIIIIB")
 MOMENTS = "IQQHHHH"
 RESULT = struct.Struct("<IBB" + MOMENTS + MOMENTS + "H" + "HHHH" + "B" + MOMENTS + "BB" + "iii"
                        + "iiiIIIBBB")
@@ -467,7 +475,7 @@ def config_payload(config):
     k = config["kalman"]
     return CONFIG.pack(*(config[name] for name in (
         "k_g", "c_g", "polarity", "c_l", "polarity_l", "k_r", "c_r", "weighted", "margin",
-        "max_passes", "blob_max", "blob_min", "sky_margin", "sky_density", "confirm_n",
+        "growth", "max_passes", "blob_max", "blob_min", "sky_margin", "sky_density", "confirm_n",
         "confirm_m")),
         *(k[name] for name in ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit")))
 
