@@ -5,6 +5,7 @@ import pytest
 from lanner.rtl.blobs import Blobs, SkyLimit
 from lanner.sim import runner
 from blob_cases import TIE_BREAKS, tie_break_frame
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.blobs"
 SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [19, 13]]
@@ -44,8 +45,6 @@ def test_blobs_cocotb_tie_breaks(kernel_build, build_root):
 def test_blobs_cocotb_wrong_expectation_fails(kernel_build, build_root):
     kernel, build = kernel_build
     run_dir = build_root / kernel / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, record field sum_y: expected", run_dir):
         runner.run(build, MODULE, "deliberately_wrong_expectation", _config(kernel, flip="sum_y"),
                    run_dir)
-    assert "frame 0, record field sum_y: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -5,6 +5,7 @@ import pytest
 from lanner.host.data import DEMO_BAND, demo_frame_path
 from lanner.rtl.centroid import Centroid
 from lanner.sim import runner
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.centroid"
 SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [37, 23]]
@@ -28,8 +29,6 @@ def test_centroid_cocotb(centroid_build, testcase, build_root):
 
 def test_centroid_cocotb_wrong_expectation_fails(centroid_build, build_root):
     run_dir = build_root / "centroid" / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, record field sum_y: expected", run_dir):
         runner.run(centroid_build, MODULE, "deliberately_wrong_expectation",
                    _config(flip="sum_y"), run_dir)
-    assert "frame 0, record field sum_y: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -8,6 +8,7 @@ from lanner.host.data import demo_frame_path
 from lanner.rtl.contrast import LocalContrast
 from lanner.sim import runner
 from contrast_cases import near_tie_cases
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.contrast"
 SEEDS = [1, 2, 3]
@@ -85,8 +86,6 @@ def test_contrast_cocotb_wrong_expectation_fails(contrast_build, build_root):
     """The whole chain (testbench, checker, runner) reports a flipped golden pixel."""
     name, geometry, build = contrast_build
     run_dir = build_root / name / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, row 4, column 9: expected", run_dir):
         runner.run(build, MODULE, "deliberately_wrong_expectation",
                    _config(geometry, flip=[4, 9]), run_dir)
-    assert "frame 0, row 4, column 9: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

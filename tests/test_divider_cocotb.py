@@ -6,6 +6,7 @@ import pytest
 from lanner.rtl.divider import Divider
 from lanner.sim import runner
 from lanner.sim.testbench.divider import WIDTHS
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.divider"
 
@@ -31,7 +32,5 @@ def test_divider_cocotb(divider_build, build_root):
 def test_divider_cocotb_wrong_expectation_fails(divider_build, build_root):
     bits, build = divider_build
     run_dir = build_root / f"divider_{bits[0]}by{bits[1]}" / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("seed 1, division 9 (", run_dir):
         runner.run(build, MODULE, "random_divisions", _config(bits, flip=9), run_dir)
-    assert "seed 1, division 9 (" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -7,6 +7,7 @@ from lanner.golden.kalman import Params
 from lanner.rtl.kalman import KalmanFilter
 from lanner.sim import runner
 from kalman_tracks import saturating_steps, scenario_tracks
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.kalman"
 
@@ -30,8 +31,6 @@ def test_kalman_cocotb(kalman_build, testcase, build_root):
 
 def test_kalman_cocotb_wrong_expectation_fails(kalman_build, build_root):
     run_dir = build_root / "kalman" / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 10, record field var_y: expected", run_dir):
         runner.run(kalman_build, MODULE, "deliberately_wrong_expectation", _config(flip="var_y"),
                    run_dir)
-    assert "frame 10, record field var_y: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -5,6 +5,7 @@ import pytest
 from lanner.host.data import DEMO_BAND, demo_frame_path
 from lanner.rtl.morph import OPERATIONS, Morph
 from lanner.sim import runner
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.morph"
 SEEDS = [1, 2, 3]
@@ -32,8 +33,6 @@ def test_morph_cocotb(morph_build, testcase, build_root):
 def test_morph_cocotb_wrong_expectation_fails(morph_build, build_root):
     name, operation, build = morph_build
     run_dir = build_root / name / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, row 2, column 6: expected", run_dir):
         runner.run(build, MODULE, "deliberately_wrong_expectation",
                    _config(operation, flip=[2, 6]), run_dir)
-    assert "frame 0, row 2, column 6: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -11,6 +11,7 @@ from lanner.golden.protocol import RESULT
 from lanner.rtl.protocol import PacketDecoder, RecordEncoder, RecordKind
 from lanner.sim import runner
 from lanner.sim.testbench import protocol as testbench
+from mismatch import cocotb_fails_at
 from packet_streams import packet_stream
 
 MODULE = "lanner.sim.testbench.protocol"
@@ -50,10 +51,8 @@ def test_decoder_cocotb(decoder_build, build_root, stream):
 ])
 def test_decoder_cocotb_wrong_expectation_fails(decoder_build, build_root, wrong, message):
     run_dir = build_root / "decoder" / f"wrong_{next(iter(wrong))}"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at(message, run_dir):
         _decoder_run(decoder_build, run_dir, 1, **wrong)
-    assert message in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"
 
 
 def test_encoder_cocotb(build_root):

@@ -6,6 +6,7 @@ import pytest
 from lanner.rtl.recall import Recall
 from lanner.sim import runner
 from recall_cases import ADVERSARIAL
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.recall"
 SIZE = (40, 48)   # build maximum (rows, columns): small enough for quick full-size frames
@@ -51,8 +52,6 @@ def test_recall_cocotb_adversarial(recall_build, build_root):
 
 def test_recall_cocotb_wrong_expectation_fails(recall_build, build_root):
     run_dir = build_root / "recall" / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, row 1, column 2: expected", run_dir):
         runner.run(recall_build, MODULE, "deliberately_wrong_expectation",
                    _config(flip=[1, 2]), run_dir)
-    assert "frame 0, row 1, column 2: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -5,6 +5,7 @@ import pytest
 from lanner.host.data import DEMO_BAND, demo_frame_path
 from lanner.rtl.roi import RoiCapture
 from lanner.sim import runner
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.roi"
 
@@ -32,8 +33,6 @@ def test_roi_cocotb(roi_build, testcase, build_root):
 def test_roi_cocotb_wrong_expectation_fails(roi_build, build_root):
     name, bits, build = roi_build
     run_dir = build_root / name / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, row 2, column 3: expected", run_dir):
         runner.run(build, MODULE, "deliberately_wrong_expectation", _config(bits, flip=[2, 3]),
                    run_dir)
-    assert "frame 0, row 2, column 3: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

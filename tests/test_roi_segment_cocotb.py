@@ -5,6 +5,7 @@ import pytest
 from lanner.host.data import DEMO_LABEL, demo_frame_path
 from lanner.rtl.segment import RoiSegment
 from lanner.sim import runner
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.segment"
 K, MAX_ROI = 7, 64
@@ -26,8 +27,6 @@ def test_roi_segment_cocotb(segment_build, build_root):
 
 def test_roi_segment_cocotb_wrong_expectation_fails(segment_build, build_root):
     run_dir = build_root / "segment" / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, row 12, column 20: expected", run_dir):
         runner.run(segment_build, MODULE, "deliberately_wrong_expectation", _config(flip=[12, 20]),
                    run_dir)
-    assert "frame 0, row 12, column 20: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

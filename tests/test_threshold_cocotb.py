@@ -8,6 +8,7 @@ from lanner.host.data import demo_frame_path
 from lanner.rtl.threshold import AdaptiveThreshold
 from lanner.sim import runner
 from threshold_cases import near_tie_frames
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.threshold"
 SEEDS = [1, 2, 3]
@@ -65,9 +66,6 @@ def test_threshold_cocotb_wrong_expectation_fails(threshold_build, build_root):
     """The whole chain (testbench, checker, runner) reports a flipped golden pixel."""
     name, k, max_width, build = threshold_build
     run_dir = build_root / name / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, row 4, column 9: expected", run_dir):
         runner.run(build, MODULE, "deliberately_wrong_expectation",
                    _config(k, max_width, flip=[4, 9]), run_dir)
-    message = str(failure.value)
-    assert "frame 0, row 4, column 9: expected" in message
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"

@@ -10,6 +10,7 @@ from lanner.golden.top import Device
 from lanner.host.bench import COCOTB_BUILD
 from lanner.rtl.top import Top
 from lanner.sim import runner
+from mismatch import cocotb_fails_at
 from packet_streams import packet_stream
 from synthetic import moving_target
 
@@ -61,8 +62,6 @@ def test_top_damaged_stream_under_backpressure(top_build, build_root):
 
 def test_top_mismatch_is_located_and_leaves_a_waveform(top_build, build_root):
     frames = [np.full((6, 9), 120, np.uint8)]
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("record 0 (packet 1), frame 0, field", build_root / "top" / "wrong"):
         _run(top_build, build_root, "wrong", b"".join(frame_packet(f, 1) for f in frames),
              flip=True)
-    assert "record 0 (packet 1), frame 0, field" in str(failure.value)
-    assert (build_root / "top" / "wrong" / "dump.vcd").stat().st_size > 0

@@ -5,6 +5,7 @@ import pytest
 
 from lanner.rtl.weighted import WeightedCentroid
 from lanner.sim import runner
+from mismatch import cocotb_fails_at
 
 MODULE = "lanner.sim.testbench.weighted"
 MAX_ROI = 24
@@ -26,8 +27,6 @@ def test_weighted_cocotb(weighted_build, testcase, build_root):
 
 def test_weighted_cocotb_wrong_expectation_fails(weighted_build, build_root):
     run_dir = build_root / "weighted" / "wrong"
-    with pytest.raises(runner.SimulationFailed) as failure:
+    with cocotb_fails_at("frame 0, record field sum_x: expected", run_dir):
         runner.run(weighted_build, MODULE, "deliberately_wrong_expectation",
                    _config(flip="sum_x"), run_dir)
-    assert "frame 0, record field sum_x: expected" in str(failure.value)
-    assert (run_dir / "dump.vcd").stat().st_size > 0, "no waveform kept"
