@@ -137,7 +137,7 @@ class Config(NamedTuple):
     k_g: int = 15
     c_g: int = 20
     polarity: Polarity = Polarity.BOTH
-    c_l: int = 7
+    c_l: int = 4
     polarity_l: Polarity = Polarity.BOTH
     k_r: int = 7
     c_r: int = 8

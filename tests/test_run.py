@@ -139,8 +139,8 @@ def test_the_default_scene_run_explains_itself(tmp_path, capsys):
     scene = write_scene(tmp_path / "scene", frames=12)
     assert main(["run", str(scene), "--out", str(tmp_path / "r.jsonl")]) == 0
     line = capsys.readouterr().err.splitlines()[-1]
-    assert line.startswith("lanner run: 12 frames, 6 measured, 4 detected, 1 track, first "
-                           "detection at frame 8"), line
+    assert line.startswith("lanner run: 12 frames, 8 measured, 6 detected, 1 track, first "
+                           "detection at frame 6"), line
     assert main(["run", str(scene), "--set", "polarity_l=none",
                  "--out", str(tmp_path / "r.jsonl")]) == 0
     line = capsys.readouterr().err.splitlines()[-1]

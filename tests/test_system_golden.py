@@ -287,19 +287,19 @@ def test_real_clip_detects_inside_the_labels(halmstad_frames):
         assert x - 1 <= d["x"] <= x + w + 1 and y - 1 <= d["y"] <= y + h + 1, d
 
 
-@pytest.mark.parametrize("width, kept", [(15, True), (25, False)])
+@pytest.mark.parametrize("width, kept", [(16, True), (17, False)])
 def test_growth_rule_rejects_a_silhouette_that_jumps(width, kept):
     """While tracking, a silhouette as wide as 2·max(span, growth) + growth is no measurement
     (docs/system.md step 8): the cross's span is 7, so the limit is 2·8 + 8 = 24 px of side
     (xmax − xmin); the 24 px wide silhouette (side 23) stays, kept by the floor (2·7 + 8 = 22
-    would reject it), the 28 px one is rejected and the track coasts; blob_max alone (96) would
-    keep both, and the growth 128 does."""
+    would reject it), the 25 px one (side 24, the limit itself) is rejected and the track
+    coasts; blob_max alone (96) would keep both, and the growth 128 does."""
     frames = cross_with_block(width)
     records = run(frames, horizons=[60] * len(frames))
     before, jump = records[6], records[7]
     assert before.status == Status.TRACKING and before.silhouette.width < 10
     assert before.prediction.wing >> F_POS < 8         # the span, rounded, is below the floor
-    assert jump.silhouette.width == (24 if kept else 28)
+    assert jump.silhouette.width == (24 if kept else 25)
     assert jump.measured == kept and bool(jump.flags & Flags.REJECTED) == (not kept)
     assert jump.status == (Status.TRACKING if kept else Status.COASTING)
     assert all(r.measured for r in run(frames, Config(growth=128), horizons=[60] * len(frames))[1:])

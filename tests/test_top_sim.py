@@ -109,13 +109,13 @@ def test_system_vector_sequences(model, sequence):
         frame_packet(f, n + 1, h) for n, (f, h) in enumerate(zip(frames, horizons))))
 
 
-@pytest.mark.parametrize("width", [15, 25])
+@pytest.mark.parametrize("width", [16, 17])
 def test_growth_rule(model, width):
     """A tracked cross's silhouette jumps (docs/system.md step 8): kept by the rule's floor
-    (15) or rejected (25), alike in both devices."""
+    (16) or rejected at the limit itself (17), alike in both devices."""
     records = results(check(model, b"".join(frame_packet(f, n, 60) for n, f in
                                           enumerate(cross_with_block(width)))))
-    assert records[7].measured == (width == 15)
+    assert records[7].measured == (width == 16)
 
 
 def test_bundled_real_frame(model):

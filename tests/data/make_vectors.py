@@ -147,7 +147,7 @@ def kalman_sequences(rng):
 
 # --- Per-frame system (docs/system.md) --------------------------------------------------------
 
-DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 7, "polarity_l": 3, "k_r": 7,
+DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 4, "polarity_l": 3, "k_r": 7,
                   "c_r": 8, "weighted": 1, "margin": 20, "growth": 8,
                   "max_passes": 32, "blob_max": 96, "blob_min": 3, "sky_margin": 8,
                   "sky_density": 20, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
