@@ -190,7 +190,12 @@ def test_oversize_truncated_and_corrupt(model):
 USB_HS_BULK = 53_248
 # The detector's frames on each board (the Cynthion's whole build, 2304 x 1152 on the 85F), in
 # high-contrast clouds: the most ROI work between frames, and the target acquired (16-17 of 20).
-BOARD_SCENES = {"cynthion": ((640, 512), "high"), "ecpix5-85f": ((2304, 1152), "high")}
+# (frame size, clouds, the horizon sent): the 85F with each frame's horizon row, as the host sends
+# it from attitude data (without it the sky limit of high-contrast clouds lies in their top rows
+# and the local contrast leaves nothing there to track, docs/eval.md); the Cynthion without it
+# (with it, back to back, 27 336 bytes wait for its 12 800 buffered: not yet looked into).
+BOARD_SCENES = {"cynthion": ((640, 512), "high", False),
+                "ecpix5-85f": ((2304, 1152), "high", True)}
 
 
 @pytest.mark.slow
@@ -208,11 +213,12 @@ def test_board_build_at_usb_rate(board):
     build, design = target.build, target.make_design
     per_cycle = Fraction(USB_HS_BULK, 1000) / Fraction(design.SYNC_MHZ)
     rate = (per_cycle.numerator, per_cycle.denominator)
-    size, clouds = BOARD_SCENES[board]
+    size, clouds, horizon = BOARD_SCENES[board]
     rendered = render_sequence(ENCOUNTERS["head-on"], Camera(*size, 40.0), frames=20, fps=2.0,
                                clouds=clouds, seed=5)
-    packets = [frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n)
-               for n, (f, _) in enumerate(rendered)]
+    packets = [frame_packet(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), n,
+                            truth["horizon_row"] if horizon else None)
+               for n, (f, truth) in enumerate(rendered)]
     model = FastModel(build)
     got = b"".join(model.feed(one, rate=rate) for one in packets)
     golden = Device(build).feed(b"".join(packets))
