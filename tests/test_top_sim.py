@@ -189,7 +189,8 @@ def test_oversize_truncated_and_corrupt(model):
 # per millisecond.
 USB_HS_BULK = 53_248
 # The detector's frames on each board (the Cynthion's whole build, 2304 x 1152 on the 85F), in
-# high-contrast clouds: the most ROI work between frames, and the target acquired (16-17 of 20).
+# high-contrast clouds: the most ROI work between frames, and a track (the Cynthion detects in
+# 16 of 20 frames, the 85F in 9).
 # (frame size, clouds, the horizon sent): the 85F with each frame's horizon row, as the host sends
 # it from attitude data (without it the sky limit of high-contrast clouds lies in their top rows
 # and the local contrast leaves nothing there to track, docs/eval.md); the Cynthion without it
