@@ -4,17 +4,21 @@ versions of them."""
 import numpy as np
 
 
+#: The synthetic skies' noise σ: the default local contrast (2 gray levels) leaves it unmarked.
+SKY_NOISE = 1
+
+
 def moving_target(frames=16, shape=(120, 200), start=(40.0, 60.0), speed=(5.0, 1.0), seed=0,
                   hidden=()):
-    """A dark cross 9 px wide on a noisy sky (σ 1: the default local contrast, 2 gray levels,
-    leaves it unmarked), moving at constant speed; returns (frames, truth).
+    """A dark cross 9 px wide on a noisy sky (``SKY_NOISE``), moving at constant speed; returns
+    (frames, truth).
 
     ``truth`` holds the target's centre (x, y) per frame; frames in ``hidden`` show no target.
     """
     rng = np.random.default_rng(seed)
     images, truth = [], []
     for t in range(frames):
-        image = np.clip(rng.normal(160, 1, shape), 0, 255).astype(np.uint8)
+        image = np.clip(rng.normal(160, SKY_NOISE, shape), 0, 255).astype(np.uint8)
         x, y = int(round(start[0] + speed[0] * t)), int(round(start[1] + speed[1] * t))
         if t not in hidden:
             image[y, x - 4:x + 5] = 90
@@ -70,15 +74,15 @@ def write_frames(folder, images):
 
 
 def cross_with_block(width, frames=10, at=7, seed=5):
-    """A small tracked cross (a 7-9 px silhouette) moving right over a flat sky (noise σ 1, which
-    the default local contrast leaves unmarked), and at frame ``at`` a block ``width`` px long
+    """A small tracked cross (a 7-9 px silhouette) moving right over a flat sky (``SKY_NOISE``),
+    and at frame ``at`` a block ``width`` px long
     joined to its arm: the silhouette the growth rule judges (``docs/system.md`` step 8: 16 px
     makes it 24 px wide, kept only by the rule's floor; 17 px makes it 25, rejected at the
     limit itself)."""
     rng = np.random.default_rng(seed)
     images = []
     for t in range(frames):
-        image = np.clip(170 + rng.normal(0, 1, (64, 96)), 0, 255).astype(np.uint8)
+        image = np.clip(170 + rng.normal(0, SKY_NOISE, (64, 96)), 0, 255).astype(np.uint8)
         x, y = 20 + 3 * t, 30
         image[y, x - 2:x + 3] = 90
         image[y - 1:y + 2, x] = 90
