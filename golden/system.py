@@ -18,7 +18,8 @@ Choices this model fixes (``docs/system.md``):
   aircraft's image grows by a few per cent a frame, a cloud's silhouette jumps.
 * The sky limit: rows at or below ``limit - sky_margin`` are outside every gate and every ROI.
   ``limit`` is the horizon row the host computes from attitude data, or, without it, the first
-  densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`).
+  densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`);
+  on the first frame without a horizon there are no sky rows (with ``sky_density`` 0, all rows).
 * While a track exists (tracking or coasting) the ROI is centred on the prediction, of side
   ``wing + 2·margin + 1`` (predicted wingspan rounded to pixels), and the gate is the ROI. While
   acquiring, the ROI is centred on the previous frame's selected blob (among those that fit a
@@ -262,8 +263,14 @@ class System:
         height, width = image.shape
         if horizon is not None:
             limit = _check.integer(horizon, "horizon")
+        elif self.sky_estimate is not None:
+            limit = self.sky_estimate
+        elif cfg.sky_density:
+            # No estimate yet (the first frame): no sky rows, so that no ground clutter is
+            # acquired before the limit is known.
+            limit = cfg.sky_margin
         else:
-            limit = self.sky_estimate if self.sky_estimate is not None else height + cfg.sky_margin
+            limit = height + cfg.sky_margin
         sky = min(max(limit - cfg.sky_margin, 0), height)
         window = self.window
         if window.y + window.h > sky:

@@ -152,8 +152,12 @@ class System(wiring.Component):
         # --- before a frame: sky rows, the ROI cut at them, the gate ------------------------------
         head = self.header
         limit = Signal(signed(19))
+        # Without a horizon or an estimate yet (the first frame): no sky rows when the estimate
+        # is on (docs/system.md step 3).
         m.d.comb += limit.eq(Mux(head.horizon != NO_HORIZON, head.horizon,
-                                 Mux(sky_known, sky_estimate, head.height + cfg.sky_margin)))
+                                 Mux(sky_known, sky_estimate,
+                                     Mux(cfg.sky_density != 0, cfg.sky_margin,
+                                         head.height + cfg.sky_margin))))
         below = limit - cfg.sky_margin
         sky_now = Signal(16)
         m.d.comb += sky_now.eq(Mux(below[-1], 0, Mux(below > head.height, head.height, below)))

@@ -39,12 +39,13 @@ def test_run_on_a_frame_folder(frame_folder, tmp_path):
     assert main(["run", str(folder), "--backend", "golden", "--out", str(out), "--hfov", "60"]) == 0
     results = read_results(out)
     assert [r["frame"] for r in results] == list(range(8))
-    # Frame 0 places the ROI, frames 1-3 confirm the track (3 of 4): reported from frame 3 on.
-    assert [(r["status"], r["measured"], r["detected"]) for r in results[:4]] == [
-        ("acquiring", False, False), ("tracking", True, False), ("tracking", True, False),
-        ("tracking", True, True)]
-    assert all(r["x"] is r["y"] is r["wing_px"] is r["bearing_deg"] is None for r in results[:3])
-    for result, (x, y) in zip(results[3:], truth[3:]):
+    # Frame 0 has no sky rows (no horizon, no estimate yet), frame 1 places the ROI, frames 2-4
+    # confirm the track (3 of 4): reported from frame 4 on.
+    assert [(r["status"], r["measured"], r["detected"]) for r in results[:5]] == [
+        ("acquiring", False, False), ("acquiring", False, False), ("tracking", True, False),
+        ("tracking", True, False), ("tracking", True, True)]
+    assert all(r["x"] is r["y"] is r["wing_px"] is r["bearing_deg"] is None for r in results[:4])
+    for result, (x, y) in zip(results[4:], truth[4:]):
         assert result["detected"] and abs(result["x"] - x) < 1 and abs(result["y"] - y) < 1
         assert result["status"] == "tracking" and 9 <= result["wing_px"] <= 15
         assert result["bearing_deg"] is not None
@@ -224,9 +225,11 @@ def test_run_downscale_fits_a_frame_too_large_for_the_device(tmp_path):
     assert "4800x1200 frame" in refused.stderr and "--downscale" in refused.stderr
     small = cv2.resize(frame, (1600, 400), interpolation=cv2.INTER_AREA)
     cv2.imwrite(str(tmp_path / "small.png"), small)
-    assert main(["run", str(tmp_path / "big.png"), "--downscale", "3",
+    # The sky estimate off: a first frame without a horizon has no sky rows otherwise.
+    assert main(["run", str(tmp_path / "big.png"), "--downscale", "3", "--set", "sky_density=0",
                  "--out", str(tmp_path / "big.jsonl")]) == 0
-    assert main(["run", str(tmp_path / "small.png"), "--out", str(tmp_path / "small.jsonl")]) == 0
+    assert main(["run", str(tmp_path / "small.png"), "--set", "sky_density=0",
+                 "--out", str(tmp_path / "small.jsonl")]) == 0
     assert (tmp_path / "big.jsonl").read_text() == (tmp_path / "small.jsonl").read_text()
     blob = read_results(tmp_path / "big.jsonl")[0]["blob"]
     # The 8x2 px aircraft of the shrunk frame, and the local contrast's rows either side of it

@@ -23,11 +23,13 @@ from synthetic import colour, cross_with_block, moving_target
 def test_acquires_and_tracks_a_moving_target():
     frames, truth = moving_target()
     records = run(frames)
-    assert records[0].status == Status.ACQUIRING and not records[0].detected
-    # Measured from frame 1 on; reported once 3 of the last 4 frames were measured.
-    assert [r.measured for r in records[:4]] == [False, True, True, True]
-    assert [r.detected for r in records[:4]] == [False, False, False, True]
-    for record, (x, y) in zip(records[3:], truth[3:]):
+    # Frame 0 has no sky rows (no horizon, no estimate yet), frame 1 acquires, measured from
+    # frame 2 on; reported once 3 of the last 4 frames were measured.
+    assert records[0].sky == 0 and records[1].sky > 0
+    assert [r.status for r in records[:3]] == [Status.ACQUIRING] * 2 + [Status.TRACKING]
+    assert [r.measured for r in records[:5]] == [False, False, True, True, True]
+    assert [r.detected for r in records[:5]] == [False, False, False, False, True]
+    for record, (x, y) in zip(records[4:], truth[4:]):
         assert record.status == Status.TRACKING and record.detected
         # The silhouette may take a neighbour pixel: its centroid is within a pixel of the centre.
         assert abs(record.x / (1 << F_POS) - x) < 1 and abs(record.y / (1 << F_POS) - y) < 1
@@ -75,9 +77,10 @@ def test_acquisition_takes_the_largest_compact_blob_without_the_local_contrast()
         frame[5:8, 5] = 90          # a 3-pixel speck: smaller than the target
         frame[100:103, :] = 60      # a band across the frame: too wide to be a candidate
     records = run(frames, Config(polarity_l=Polarity(0)))
-    assert records[0].blob.xmin == truth[0][0] - 4
-    assert records[1].measured and abs((records[1].silhouette.xmin + records[1].roi.x)
-                                       - (truth[1][0] - 4)) <= 1
+    # Frame 0 has no sky rows (no horizon, no estimate yet): frame 1 acquires.
+    assert records[1].blob.xmin == truth[1][0] - 4
+    assert records[2].measured and abs((records[2].silhouette.xmin + records[2].roi.x)
+                                       - (truth[2][0] - 4)) <= 1
 
 
 def test_acquisition_takes_the_highest_peak_then_the_largest():
@@ -91,11 +94,11 @@ def test_acquisition_takes_the_highest_peak_then_the_largest():
              ((slice(5, 8), 5), (slice(truth[0][1] - 1, truth[0][1] + 2),
                                  slice(truth[0][0] - 4, truth[0][0] + 5)))]
     assert peaks[0] > peaks[1]
-    blob = run(frames)[0].blob
+    blob = run([frame, frame])[1].blob      # frame 0 has no sky rows: frame 1 acquires
     assert blob.xmin <= 5 <= blob.xmax and blob.ymax <= 8
     twin = frame.copy()
     twin[5:8, 5] = frame[5:8, 9]    # no speck: the target is the one candidate
-    assert run([twin])[0].blob.xmin == truth[0][0] - 4
+    assert run([twin, twin])[1].blob.xmin == truth[0][0] - 4
 
 
 def test_nothing_below_the_sky_limit():
@@ -112,8 +115,12 @@ def test_sky_limit_from_dense_rows_without_attitude():
     for frame in frames:
         frame[100:] = np.where(np.arange(200) % 3, 60, 200).astype(np.uint8)   # "ground"
     records = run(frames)
-    assert records[0].sky == 120 and all(r.sky < 100 for r in records[1:])
-    assert records[-1].detected
+    # The first frame has no estimate yet: no sky rows, nothing searched.
+    assert records[0].sky == 0 and records[0].blob.count == 0
+    assert all(r.sky < 100 for r in records[1:]) and records[-1].detected
+    # With the estimate off, every row is sky from the first frame on: the ground is gated in.
+    records = run(frames, Config(sky_density=0))
+    assert all(r.sky == 120 for r in records) and records[0].global_moments.ymax >= 100
 
 
 def test_oversized_silhouette_is_no_measurement():
@@ -129,18 +136,18 @@ def test_oversized_silhouette_is_no_measurement():
 def test_rejection_at_the_blob_max_bound():
     """A silhouette whose box side (xmax - xmin or ymax - ymin) reaches blob_max is rejected;
     with blob_max one larger it is measured."""
-    frames, truth = moving_target(frames=3, speed=(0.0, 0.0))
+    frames, truth = moving_target(frames=4, speed=(0.0, 0.0))
     x, y = truth[0]
     for frame in frames:
         frame[y, x + 5:x + 7] = 140     # seen by the ROI thresholds (c_r 8), not by b1 (c_g 20)
-    record = run(frames)[1]
+    record = run(frames)[2]             # frame 1 acquires (frame 0 has no sky rows)
     s, blob = record.silhouette, record.blob
     side = max(s.xmax - s.xmin, s.ymax - s.ymin)
     # The acquisition blob (the cross in b1) must fit either way, for the ROI to be placed.
-    # (record.blob is frame 1's own blob, as frame 0's: the target stands still.)
+    # (record.blob is frame 2's own blob, as frame 1's: the target stands still.)
     assert record.measured and max(blob.xmax - blob.xmin, blob.ymax - blob.ymin) < side
-    assert run(frames, Config(blob_max=side + 1))[1].measured
-    bound = run(frames, Config(blob_max=side))[1]
+    assert run(frames, Config(blob_max=side + 1))[2].measured
+    bound = run(frames, Config(blob_max=side))[2]
     assert not bound.measured and bound.flags & Flags.REJECTED
 
 
@@ -201,7 +208,7 @@ def test_a_silhouette_at_the_background_level_is_measured_by_its_binary_centroid
 
 
 def test_an_unconfirmed_track_reports_nothing():
-    frames, _ = moving_target(frames=12, hidden={2, 4, 6, 8, 10})
+    frames, _ = moving_target(frames=12, hidden={3, 5, 7, 9, 11})    # acquired in frame 1
     records = run(frames, Config(confirm_n=3, confirm_m=3))
     assert any(r.measured for r in records) and not any(r.detected for r in records)
 

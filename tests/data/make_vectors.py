@@ -292,8 +292,10 @@ class System:
         height, width = gray.shape
         if horizon is not None:
             limit = horizon
-        else:
-            limit = self.sky_estimate if self.sky_estimate is not None else height + cfg["sky_margin"]
+        elif self.sky_estimate is not None:
+            limit = self.sky_estimate
+        else:       # no estimate yet: no sky rows with the estimate on, all rows without it
+            limit = cfg["sky_margin"] if cfg["sky_density"] else height + cfg["sky_margin"]
         sky = min(max(limit - cfg["sky_margin"], 0), height)
         x, y, w, h = self.window
         if y + h > sky:
