@@ -51,3 +51,11 @@ def positive(value, name):
     if value <= 0:
         raise ValueError(f"{name} must be a positive integer, not {value}")
     return value
+
+
+def non_negative(value, name):
+    """Return ``value`` as a non-negative int, or raise ``ValueError``."""
+    value = integer(value, name)
+    if value < 0:
+        raise ValueError(f"{name} must not be negative, not {value}")
+    return value

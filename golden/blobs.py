@@ -185,6 +185,33 @@ def sky_limit(image, density):
     return int(dense[0]) if len(dense) else image.shape[0]
 
 
+def sky_step_limit(image, distance, step):
+    """The first row whose gray sum differs from the sum ``distance`` rows above by more than
+    ``step`` gray levels a pixel, or the height if none.
+
+    The marks-free twin of :func:`sky_limit`: the horizon is where the row means step (sky to
+    ground), whatever the thresholds mark; a row ``r >= distance`` steps when
+    ``|S[r] - S[r - distance]| > step · width``, ``S`` being a row's sum of gray levels (exact
+    integers: no division).
+    """
+    image = _check.gray_image(image)
+    distance = _check.positive(distance, "distance")
+    step = _check.non_negative(step, "step")
+    sums = image.sum(axis=1, dtype=np.int64)
+    steps = np.flatnonzero(np.abs(sums[distance:] - sums[:-distance]) > step * image.shape[1])
+    return int(steps[0]) + distance if len(steps) else image.shape[0]
+
+
+def fast_sky_step_limit(image, distance, step):
+    """:func:`sky_step_limit`, with the row sums from ``cv2.reduce`` (exact int32 sums)."""
+    image = _check.gray_image(image)
+    distance = _check.positive(distance, "distance")
+    step = _check.non_negative(step, "step")
+    sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    steps = np.flatnonzero(np.abs(sums[distance:] - sums[:-distance]) > step * image.shape[1])
+    return int(steps[0]) + distance if len(steps) else image.shape[0]
+
+
 def gated_candidate(binary, gate, max_side, min_count, score=None):
     """The gate stage of the system: the centroid of the gated binary image and the acquisition
     candidate among its blobs (:func:`select`, peaks from ``score`` when given; None when there

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.ndimage as ndi
 
-from lanner.golden.blobs import Scored, blobs, select, sky_limit
+from lanner.golden.blobs import (Scored, blobs, fast_sky_step_limit, select, sky_limit,
+                                 sky_step_limit)
 from lanner.golden.centroid import Moments
 from blob_cases import TIE_BREAKS, tie_break_frame
 
@@ -207,3 +208,40 @@ def test_sky_limit_is_the_first_dense_row():
     assert sky_limit(np.zeros((7, 9), bool), 20) == 7
     with pytest.raises(ValueError, match="density must be a positive integer"):
         sky_limit(image, 0)
+
+
+def _step_oracle(image, distance, step):
+    """The first row whose float mean differs from the mean ``distance`` rows above by more
+    than ``step``: NumPy in float64 (no tie lies exactly at ``step`` in the frames below)."""
+    means = image.astype(np.float64).mean(axis=1)
+    for row in range(distance, image.shape[0]):
+        if abs(means[row] - means[row - distance]) > step:
+            return row
+    return image.shape[0]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sky_step_limit_against_float_means(seed):
+    rng = np.random.default_rng(seed)
+    height, width = 37, 53
+    image = (150 + rng.integers(-3, 4, (height, width))).astype(np.uint8)
+    horizon = int(rng.integers(12, 30))
+    image[horizon:] -= np.minimum(image[horizon:], rng.integers(40, 90)).astype(np.uint8)
+    for distance, step in ((8, 5), (3, 5), (1, 2), (8, 0), (8, 200)):
+        expected = _step_oracle(image, distance, step)
+        assert sky_step_limit(image, distance, step) == expected
+        assert fast_sky_step_limit(image, distance, step) == expected
+
+
+def test_sky_step_limit_cases():
+    image = np.full((20, 10), 100, np.uint8)
+    assert sky_step_limit(image, 8, 0) == 20                  # flat: no step
+    image[15:] = 150                                          # exactly 50 a pixel brighter
+    assert sky_step_limit(image, 8, 49) == 15 and sky_step_limit(image, 8, 50) == 20
+    image[:3] = 0                                             # a step within the first rows
+    assert sky_step_limit(image, 8, 49) == 8                  # row 8 against row 0
+    assert sky_step_limit(np.zeros((5, 4), np.uint8), 8, 1) == 5     # fewer rows than distance
+    with pytest.raises(ValueError, match="distance must be a positive integer, not 0"):
+        sky_step_limit(image, 0, 5)
+    with pytest.raises(ValueError, match="step must not be negative, not -1"):
+        fast_sky_step_limit(image, 8, -1)
