@@ -26,7 +26,7 @@ from .frame import FramePosition, follow
 from .stream import pixel_layout
 from .window import check_max_width, check_positive
 
-__all__ = ["Blobs", "SkyLimit"]
+__all__ = ["Blobs", "SkyLimit", "SkyStepLimit"]
 
 
 class _Return(enum.Enum, shape=2):
@@ -514,4 +514,91 @@ class SkyLimit(wiring.Component):
         with m.If(position.done):
             m.d.sync += [o.valid.eq(1),
                          o.p.eq(Mux(cur_found, limit, Mux(dense, position.y, position.y + 1)))]
+        return m
+
+
+class SkyStepLimit(wiring.Component):
+    """The first line of each gray frame whose sum steps against the sum ``distance`` lines
+    above, the twin of :func:`lanner.golden.blobs.sky_step_limit`.
+
+    A line ``y >= distance`` steps when ``|S[y] - S[y - distance]| > step · width``, ``S`` a
+    line's sum of gray levels; ``step · width`` is formed once, at the end of the first line,
+    when the width is known.
+
+    Parameters
+    ----------
+    max_width, max_height : int
+        Largest frame accepted.
+    distance : int
+        Lines between the two sums compared; the last ``distance`` sums are kept.
+    well_formed : bool
+        The input is well-formed by construction (inside the top): the malformed-frame checks
+        are left out (:class:`~lanner.rtl.frame.FramePosition`).
+
+    Members
+    -------
+    i : ``In(stream.Signature(pixel_layout(8)))``
+        Gray pixels.
+    step : ``In(8)``
+        Sampled with each frame's first pixel.
+    o : ``Out(stream.Signature(unsigned(bits_for(max_height))))``
+        One per frame: the first stepping line, or the height if none.
+    error : ``Out(1)``
+        Pulse: one cycle for each malformed frame.
+    """
+
+    def __init__(self, *, max_width=4096, max_height=4096, distance=8, well_formed=False):
+        self._well_formed = well_formed
+        self._max_width = check_max_width(max_width, 1)
+        self._max_height = check_positive(max_height, "Maximum height")
+        self._distance = check_positive(distance, "Distance")
+        super().__init__({
+            "i": In(stream.Signature(pixel_layout(8))),
+            "step": In(8),
+            "o": Out(stream.Signature(unsigned(bits_for(max_height)))),
+            "error": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        i, o = self.i, self.o
+        m.submodules.position = position = FramePosition(max_beats=self._max_width,
+                                                         max_lines=self._max_height,
+                                                         well_formed=self._well_formed)
+        m.d.comb += i.ready.eq(~(o.valid & ~o.ready & i.p.eof))
+        follow(m, position, i)
+        m.d.comb += self.error.eq(position.error)
+        start = i.valid & i.ready & i.p.sof
+        step = Signal(8)
+        with m.If(start):
+            m.d.sync += step.eq(self.step)
+        cur_step = Mux(start, self.step, step)
+        sum_bits = bits_for(self._max_width * 255)
+        line_sum = Signal(sum_bits)
+        history = [Signal(sum_bits, name=f"sum_{n}") for n in range(self._distance)]
+        bound = Signal(sum_bits + 1)             # step · width, from the first line's end on
+        limit = Signal.like(o.p)
+        found = Signal()
+        pixel = i.p.data[0]
+        sum_now = Mux(position.x == 0, 0, line_sum) + pixel
+        older = history[-1]
+        difference = Mux(sum_now > older, sum_now - older, older - sum_now)
+        steps = (position.y >= self._distance) & (difference > bound)
+        cur_found = found & ~start
+        with m.If(position.ok):
+            m.d.sync += line_sum.eq(sum_now)
+            with m.If(start):
+                m.d.sync += found.eq(0)
+            with m.If(i.p.eol):
+                m.d.sync += [history[0].eq(sum_now),
+                             *(new.eq(old) for old, new in zip(history, history[1:]))]
+                with m.If(position.first_line):
+                    m.d.sync += bound.eq(cur_step * (position.x + 1))
+                with m.If(steps & ~cur_found):
+                    m.d.sync += [limit.eq(position.y), found.eq(1)]
+        with m.If(o.ready):
+            m.d.sync += o.valid.eq(0)
+        with m.If(position.done):
+            m.d.sync += [o.valid.eq(1),
+                         o.p.eq(Mux(cur_found, limit, Mux(steps, position.y, position.y + 1)))]
         return m

@@ -8,9 +8,9 @@ from amaranth.hdl import unsigned
 from amaranth.lib import data
 
 from lanner import golden
-from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.golden.blobs import blobs, select, sky_limit, sky_step_limit
 from lanner.golden.centroid import gated
-from lanner.rtl.blobs import Blobs, SkyLimit
+from lanner.rtl.blobs import Blobs, SkyLimit, SkyStepLimit
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import check_record_kernel
@@ -188,3 +188,32 @@ def test_sky_limit(seed, well_formed, tmp_path):
         in_layout=pixel_layout(1), out_layout=data.StructLayout({"limit": unsigned(7)}),
         seed=seed, gaps=seed_gaps(seed, full_rate=True), setup=setup,
         vcd=tmp_path / "sky_limit.vcd")
+
+
+@pytest.mark.parametrize("seed, well_formed", CHECKS)
+def test_sky_step_limit(seed, well_formed, tmp_path):
+    rng = np.random.default_rng(seed)
+    sizes = [(1, 1), (7, 20), (20, 7), (13, 33), (1, 40), (30, 64), (12, 1)]
+    frames = []
+    for shape in sizes:
+        frame = (120 + rng.integers(-4, 5, shape)).astype(np.uint8)
+        frame[int(rng.integers(0, shape[0])):] -= np.uint8(rng.integers(0, 100))
+        frames.append(frame)
+    steps = [int(v) for v in rng.integers(0, 60, len(frames))]
+    # A line whose sum differs by exactly step · width does not step, one level more does.
+    edge = np.full((12, 5), 100, np.uint8)
+    edge[9:] = 110
+    edge[10, 0] = 111
+    frames += [edge, edge, np.full((9, 3), 255, np.uint8)]
+    steps += [10, 9, 0]
+
+    def setup(ctx, dut, n):
+        ctx.set(dut.step, steps[n])
+
+    check_record_kernel(
+        lambda: SkyStepLimit(max_width=64, max_height=64, distance=8, well_formed=well_formed),
+        list(frames),
+        [{"limit": sky_step_limit(f, 8, t)} for f, t in zip(frames, steps)],
+        in_layout=pixel_layout(8), out_layout=data.StructLayout({"limit": unsigned(7)}),
+        seed=seed, gaps=seed_gaps(seed, full_rate=True), setup=setup,
+        vcd=tmp_path / "sky_step_limit.vcd")
