@@ -15,8 +15,8 @@ largest score of its pixels, and the order takes the highest peak first, then th
 (``docs/system.md`` step 3): a cloud's large, faint texture blob no longer outranks a small,
 sharp aircraft.
 
-:func:`blobs`, :func:`select` and :func:`sky_limit` are the definitions, one row at a time as the
-stream runs; :func:`fast_blobs` (a :class:`BlobTable`) and :func:`fast_sky_limit` are their
+:func:`blobs`, :func:`select` and :func:`sky_step_limit` are the definitions, one row at a time as
+the stream runs; :func:`fast_blobs` (a :class:`BlobTable`) and :func:`fast_sky_step_limit` are their
 exact twins on whole arrays, which the per-frame system runs (``docs/system.md``, "Speed").
 :func:`gated_candidate` and :func:`fast_gated_candidate` are the system's gate stage.
 """
@@ -29,8 +29,8 @@ import numpy as np
 from . import _check
 from .centroid import EMPTY, Moments, centroid, gate_slices, gated
 
-__all__ = ["Scored", "blobs", "select", "sky_limit", "gated_candidate",
-           "BlobTable", "fast_blobs", "fast_sky_limit", "fast_gated_candidate"]
+__all__ = ["Scored", "blobs", "select", "sky_step_limit", "gated_candidate",
+           "BlobTable", "fast_blobs", "fast_sky_step_limit", "fast_gated_candidate"]
 
 
 class Scored(NamedTuple):
@@ -172,44 +172,25 @@ def _moments(candidate):
     return candidate.moments if isinstance(candidate, Scored) else candidate
 
 
-def sky_limit(image, density):
-    """The first row with at least ``width // density`` set pixels, or the height if none.
-
-    Without attitude data the host cannot place the horizon; this row of the previous frame's
-    binary image stands in for it: ground clutter (trees, buildings, fields) fills rows densely,
-    sky and an aircraft do not.
-    """
-    image = _check.binary_image(image)
-    density = _check.positive(density, "density")
-    dense = np.flatnonzero(np.count_nonzero(image, axis=1) >= max(image.shape[1] // density, 1))
-    return int(dense[0]) if len(dense) else image.shape[0]
-
-
 def sky_step_limit(image, distance, step):
     """The first row whose gray sum differs from the sum ``distance`` rows above by more than
     ``step`` gray levels a pixel, or the height if none.
 
-    The marks-free twin of :func:`sky_limit`: the horizon is where the row means step (sky to
-    ground), whatever the thresholds mark; a row ``r >= distance`` steps when
+    Without attitude data the host cannot place the horizon; this row of the previous frame
+    stands in for it: the row means step where sky gives way to ground (trees, buildings,
+    fields), whatever the thresholds mark. A row ``r >= distance`` steps when
     ``|S[r] - S[r - distance]| > step · width``, ``S`` being a row's sum of gray levels (exact
     integers: no division).
     """
     image = _check.gray_image(image)
-    distance = _check.positive(distance, "distance")
-    step = _check.non_negative(step, "step")
-    sums = image.sum(axis=1, dtype=np.int64)
-    steps = np.flatnonzero(np.abs(sums[distance:] - sums[:-distance]) > step * image.shape[1])
-    return int(steps[0]) + distance if len(steps) else image.shape[0]
+    return _first_step(image.sum(axis=1, dtype=np.int64), distance, step, image.shape[1])
 
 
-def fast_sky_step_limit(image, distance, step):
-    """:func:`sky_step_limit`, with the row sums from ``cv2.reduce`` (exact int32 sums)."""
-    image = _check.gray_image(image)
+def _first_step(sums, distance, step, width):
     distance = _check.positive(distance, "distance")
     step = _check.non_negative(step, "step")
-    sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
-    steps = np.flatnonzero(np.abs(sums[distance:] - sums[:-distance]) > step * image.shape[1])
-    return int(steps[0]) + distance if len(steps) else image.shape[0]
+    steps = np.flatnonzero(np.abs(sums[distance:] - sums[:-distance]) > step * width)
+    return int(steps[0]) + distance if len(steps) else len(sums)
 
 
 def gated_candidate(binary, gate, max_side, min_count, score=None):
@@ -353,13 +334,11 @@ def fast_blobs(image, gate=None, score=None):
     return BlobTable(*(column[completion] for column in table))
 
 
-def fast_sky_limit(image, density):
-    """:func:`sky_limit`, with the row counts from ``cv2.reduce`` (exact int32 sums of 0/1)."""
-    image = _check.binary_image(image)
-    density = _check.positive(density, "density")
-    counts = cv2.reduce(image.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
-    dense = np.flatnonzero(counts >= max(image.shape[1] // density, 1))
-    return int(dense[0]) if len(dense) else image.shape[0]
+def fast_sky_step_limit(image, distance, step):
+    """:func:`sky_step_limit`, with the row sums from ``cv2.reduce`` (exact int32 sums)."""
+    image = _check.gray_image(image)
+    sums = cv2.reduce(image, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    return _first_step(sums, distance, step, image.shape[1])
 
 
 def fast_gated_candidate(binary, gate, max_side, min_count, score=None):

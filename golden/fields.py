@@ -99,8 +99,8 @@ CONFIG_FIELDS = (
           1),
     Field("blob_min", "u16", "fewest pixels of a candidate blob", 1),
     Field("sky_margin", "u8", "rows kept clear above the sky limit"),
-    Field("sky_density", "u8", "a row with `width // sky_density` set pixels is the sky limit; "
-          "0: none"),
+    Field("sky_step", "u8", "a row whose gray sum differs from the row 8 above by more than "
+          "this a pixel is the sky limit; 0: none"),
     Field("confirm_n", "u8", "measurements of the last `confirm_m` frames that confirm a track",
           1, "confirm_m"),
     Field("confirm_m", "u8", "frames of the confirmation's history", 1, MAX_M),

@@ -18,8 +18,9 @@ Choices this model fixes (``docs/system.md``):
   aircraft's image grows by a few per cent a frame, a cloud's silhouette jumps.
 * The sky limit: rows at or below ``limit - sky_margin`` are outside every gate and every ROI.
   ``limit`` is the horizon row the host computes from attitude data, or, without it, the first
-  densely set row of the previous frame's binary image (:func:`~lanner.golden.blobs.sky_limit`);
-  on the first frame without a horizon there are no sky rows (with ``sky_density`` 0, all rows).
+  row of the previous frame whose gray sum steps against the row :data:`SKY_DISTANCE` above
+  (:func:`~lanner.golden.blobs.sky_step_limit`); on the first frame without a horizon there are
+  no sky rows (with ``sky_step`` 0, all rows).
 * While a track exists (tracking or coasting) the ROI is centred on the prediction, of side
   ``wing + 2·margin + 1`` (predicted wingspan rounded to pixels), and the gate is the ROI. While
   acquiring, the ROI is centred on the previous frame's selected blob (among those that fit a
@@ -37,7 +38,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from . import _check
-from .blobs import fast_gated_candidate, fast_sky_limit, gated_candidate, sky_limit
+from .blobs import fast_gated_candidate, fast_sky_step_limit, gated_candidate, sky_step_limit
 from .centroid import EMPTY, Moments
 from .confirm import Confirmation
 from .contrast import contrast_and_score, fast_contrast_and_score
@@ -51,6 +52,8 @@ from .weighted import weighted_moments
 
 #: The local-contrast stage's cells: 3×3 at distance 3 (``docs/system.md`` step 2).
 CONTRAST_CELL, CONTRAST_DISTANCE = 3, 3
+#: The sky limit compares a row's gray sum with the sum this many rows above (step 3).
+SKY_DISTANCE = 8
 
 
 class Stages(NamedTuple):
@@ -70,7 +73,7 @@ class Stages(NamedTuple):
     threshold : callable
         (gray image, k, c, polarity) → binary image.
     sky_limit : callable
-        (binary image, density) → row.
+        (gray image, distance, step) → row.
     gate : callable
         (binary image, gate, max_side, min_count, score image or None) → (moments of the gated
         image, the selected blob's moments or None).
@@ -89,9 +92,9 @@ class Stages(NamedTuple):
     contrast: Callable
 
 
-REFERENCE = Stages(gray, adaptive_threshold, sky_limit, gated_candidate, segment,
+REFERENCE = Stages(gray, adaptive_threshold, sky_step_limit, gated_candidate, segment,
                    contrast_and_score)
-FAST = Stages(fast_gray, fast_adaptive_threshold, fast_sky_limit, fast_gated_candidate,
+FAST = Stages(fast_gray, fast_adaptive_threshold, fast_sky_step_limit, fast_gated_candidate,
               fast_segment, fast_contrast_and_score)
 
 
@@ -129,8 +132,9 @@ class Config(NamedTuple):
     blob_max, blob_min : largest side of a candidate blob and of a silhouette, px; fewest pixels
         of a candidate blob.
     sky_margin : rows kept clear above the sky limit, px.
-    sky_density : a row of the previous frame with ``width // sky_density`` set pixels is the
-        sky limit when the host sends none; 0 disables it.
+    sky_step : a row of the previous frame whose gray sum differs from the sum
+        :data:`SKY_DISTANCE` rows above by more than ``sky_step`` gray levels a pixel is the sky
+        limit when the host sends none; 0 disables it.
     confirm_n, confirm_m : a detection needs measurements in ``confirm_n`` of the last
         ``confirm_m`` frames.
     kalman : :class:`~lanner.golden.kalman.Params`.
@@ -149,7 +153,7 @@ class Config(NamedTuple):
     blob_max: int = 96
     blob_min: int = 3
     sky_margin: int = 8
-    sky_density: int = 20
+    sky_step: int = 5
     confirm_n: int = 3
     confirm_m: int = 4
     kalman: Params = Params()
@@ -229,7 +233,7 @@ class System:
         self.max_roi = _check.positive(max_roi, "max_roi")
         for name in ("blob_max", "blob_min", "confirm_m", "confirm_n"):
             _check.positive(getattr(config, name), name)
-        for name in ("sky_margin", "sky_density"):
+        for name in ("sky_margin", "sky_step"):
             if _check.integer(getattr(config, name), name) < 0:
                 raise ValueError(f"{name} must not be negative, not {getattr(config, name)}")
         if config.confirm_n > config.confirm_m:
@@ -252,7 +256,7 @@ class System:
             2-D uint8 gray, or H×W×3 uint8 BGR.
         horizon : int, optional
             The horizon's image row from attitude data; without it the sky limit comes from the
-            previous frame (``sky_density``).
+            previous frame (``sky_step``).
         """
         stages = self.stages
         image = np.asarray(image)
@@ -265,7 +269,7 @@ class System:
             limit = _check.integer(horizon, "horizon")
         elif self.sky_estimate is not None:
             limit = self.sky_estimate
-        elif cfg.sky_density:
+        elif cfg.sky_step:
             # No estimate yet (the first frame): no sky rows, so that no ground clutter is
             # acquired before the limit is known.
             limit = cfg.sky_margin
@@ -283,8 +287,8 @@ class System:
             marks, score = stages.contrast(image, CONTRAST_CELL, CONTRAST_DISTANCE, cfg.c_l,
                                            cfg.polarity_l)
             binary |= marks
-        if cfg.sky_density:
-            self.sky_estimate = stages.sky_limit(binary, cfg.sky_density)
+        if cfg.sky_step:
+            self.sky_estimate = stages.sky_limit(image, SKY_DISTANCE, cfg.sky_step)
         moments, blob = stages.gate(binary, gate, cfg.blob_max, cfg.blob_min, score)
         gray_roi, stored = capture(image, window, self.max_roi)
         marker_roi, _ = capture(binary, window, self.max_roi)

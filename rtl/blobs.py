@@ -26,7 +26,7 @@ from .frame import FramePosition, follow
 from .stream import pixel_layout
 from .window import check_max_width, check_positive
 
-__all__ = ["Blobs", "SkyLimit", "SkyStepLimit"]
+__all__ = ["Blobs", "SkyStepLimit"]
 
 
 class _Return(enum.Enum, shape=2):
@@ -436,84 +436,6 @@ class Blobs(wiring.Component):
                 m.d.comb += [self.o.valid.eq(1), self.o.p.eq(best)]
                 with m.If(self.o.ready):
                     m.next = _State.IDLE
-        return m
-
-
-class SkyLimit(wiring.Component):
-    """The first densely set line of each binary frame, the twin of
-    :func:`lanner.golden.blobs.sky_limit`.
-
-    A line with ``c`` set pixels of a frame ``width`` wide is dense when ``c >= max(width //
-    density, 1)``, tested without a division as ``c >= 1`` and ``(c + 1) · density > width``.
-
-    Parameters
-    ----------
-    max_width, max_height : int
-        Largest frame accepted.
-    well_formed : bool
-        The input is well-formed by construction (inside the top): the malformed-frame checks
-        are left out (:class:`~lanner.rtl.frame.FramePosition`).
-
-    Members
-    -------
-    i : ``In(stream.Signature(pixel_layout(1)))``
-        Binary pixels.
-    density : ``In(8)``
-        Sampled with each frame's first pixel; 0 gives the height.
-    o : ``Out(stream.Signature(unsigned(bits_for(max_height))))``
-        One per frame: the first dense line, or the height if none.
-    error : ``Out(1)``
-        Pulse: one cycle for each malformed frame.
-    """
-
-    def __init__(self, *, max_width=4096, max_height=4096, well_formed=False):
-        self._well_formed = well_formed
-        self._max_width = check_max_width(max_width, 1)
-        self._max_height = check_positive(max_height, "Maximum height")
-        super().__init__({
-            "i": In(stream.Signature(pixel_layout(1))),
-            "density": In(8),
-            "o": Out(stream.Signature(unsigned(bits_for(max_height)))),
-            "error": Out(1),
-        })
-
-    def elaborate(self, platform):
-        m = Module()
-        i, o = self.i, self.o
-        m.submodules.position = position = FramePosition(max_beats=self._max_width,
-                                                         max_lines=self._max_height,
-                                                         well_formed=self._well_formed)
-        m.d.comb += i.ready.eq(~(o.valid & ~o.ready & i.p.eof))
-        follow(m, position, i)
-        m.d.comb += self.error.eq(position.error)
-        start = i.valid & i.ready & i.p.sof
-        density = Signal(8)
-        with m.If(start):
-            m.d.sync += density.eq(self.density)
-        cur_density = Mux(start, self.density, density)
-        # (set pixels of the line so far + 1) * density, kept as a running sum: no multiplier
-        # in the path to the compare (timing, docs/hardware.md).
-        scaled = Signal(range((self._max_width + 2) * 255 + 1))
-        any_set = Signal()
-        limit = Signal.like(o.p)
-        found = Signal()
-        width = Mux(position.first_line, position.x, position.last_x) + 1
-        line_start = position.x == 0
-        scaled_now = Mux(line_start, cur_density, scaled) + Mux(i.p.data[0], cur_density, 0)
-        any_now = (any_set & ~line_start) | i.p.data[0]
-        dense = any_now & (scaled_now > width)
-        cur_found = found & ~start
-        with m.If(position.ok):
-            m.d.sync += [scaled.eq(scaled_now), any_set.eq(any_now)]
-            with m.If(start):
-                m.d.sync += found.eq(0)
-            with m.If(i.p.eol & dense & ~cur_found):
-                m.d.sync += [limit.eq(position.y), found.eq(1)]
-        with m.If(o.ready):
-            m.d.sync += o.valid.eq(0)
-        with m.If(position.done):
-            m.d.sync += [o.valid.eq(1),
-                         o.p.eq(Mux(cur_found, limit, Mux(dense, position.y, position.y + 1)))]
         return m
 
 

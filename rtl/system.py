@@ -156,7 +156,7 @@ class System(wiring.Component):
         # is on (docs/system.md step 3).
         m.d.comb += limit.eq(Mux(head.horizon != NO_HORIZON, head.horizon,
                                  Mux(sky_known, sky_estimate,
-                                     Mux(cfg.sky_density != 0, cfg.sky_margin,
+                                     Mux(cfg.sky_step != 0, cfg.sky_margin,
                                          head.height + cfg.sky_margin))))
         below = limit - cfg.sky_margin
         sky_now = Signal(16)
@@ -428,7 +428,7 @@ class System(wiring.Component):
                     m.d.sync += [frame.eq(frame + 1), tracking.eq(still),
                                  window.eq(Mux(still | (blob.count != 0), next_window.as_value(),
                                                0))]
-                    with m.If(cfg.sky_density != 0):
+                    with m.If(cfg.sky_step != 0):
                         m.d.sync += [sky_known.eq(1), sky_estimate.eq(limit_seen)]
                     m.next = _State.IDLE
         return m

@@ -20,8 +20,8 @@ from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
 
 from ..golden.build import Build
-from ..golden.system import CONTRAST_CELL, CONTRAST_DISTANCE
-from .blobs import Blobs, SkyLimit
+from ..golden.system import CONTRAST_CELL, CONTRAST_DISTANCE, SKY_DISTANCE
+from .blobs import Blobs, SkyStepLimit
 from .centroid import Centroid
 from .contrast import LocalContrast
 from .protocol import PacketDecoder, RecordEncoder
@@ -86,8 +86,8 @@ class Top(wiring.Component):
                                                     **checks)
         m.submodules.blobs = blobs = Blobs(max_width=width_max, max_height=height_max,
                                            score_bits=score_bits, **checks)
-        m.submodules.sky = sky_limit = SkyLimit(max_width=width_max, max_height=height_max,
-                                                **checks)
+        m.submodules.sky = sky_limit = SkyStepLimit(max_width=width_max, max_height=height_max,
+                                                    distance=SKY_DISTANCE, **checks)
         m.submodules.roi_capture = roi_capture = RoiCapture(bits=9, max_roi=roi,
                                                             max_width=width_max,
                                                             max_height=height_max,
@@ -113,8 +113,8 @@ class Top(wiring.Component):
             wiring.connect(m, contrast.o, binary.i)
         else:
             wiring.connect(m, threshold.o0, binary.i)
-        for n, kernel_in in enumerate((centroid_in.i[0], sky_limit.i)):
-            _bits(m, binary.o[n], kernel_in, 0, 1)
+        _bits(m, binary.o[0], centroid_in.i[0], 0, 1)
+        _bits(m, binary.o[1], sky_limit.i, 1, 9)          # the gray levels: the sky limit's
         map_beats(m, binary.o[2], blobs.i)        # the mark and, with scores, the score
         m.d.comb += blobs.i.p.data[0].eq(Cat(binary.o[2].p.data[0][0],
                                              binary.o[2].p.data[0][9:]))
@@ -162,7 +162,7 @@ class Top(wiring.Component):
             threshold.polarity[1].eq(Polarity.BOTH),
             segment.max_passes.eq(cfg.max_passes),
             blobs.max_side.eq(cfg.blob_max), blobs.min_count.eq(cfg.blob_min),
-            sky_limit.density.eq(cfg.sky_density),
+            sky_limit.step.eq(cfg.sky_step),
             roi_capture.window.eq(system.roi),
             blobs.gate.eq(system.gate), blobs.gate_en.eq(1), centroid.gate.eq(system.gate),
             centroid.gate_en.eq(~centroid_reg.o.p.data[0][1]),  # the silhouette: ungated

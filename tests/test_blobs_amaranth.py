@@ -1,6 +1,6 @@
 # amaranth: UnusedElaboratable=no
 """The blob and sky-limit kernels in Amaranth's simulator against golden
-``select(blobs(gated))`` and ``sky_limit``."""
+``select(blobs(gated))`` and ``sky_step_limit``."""
 
 import numpy as np
 import pytest
@@ -8,9 +8,9 @@ from amaranth.hdl import unsigned
 from amaranth.lib import data
 
 from lanner import golden
-from lanner.golden.blobs import blobs, select, sky_limit, sky_step_limit
+from lanner.golden.blobs import blobs, select, sky_step_limit
 from lanner.golden.centroid import gated
-from lanner.rtl.blobs import Blobs, SkyLimit, SkyStepLimit
+from lanner.rtl.blobs import Blobs, SkyStepLimit
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.rtl.stream import pixel_layout
 from lanner.sim.amaranth_stream import check_record_kernel
@@ -159,35 +159,6 @@ def test_blobs_amaranth_wrong_expectation_fails(tmp_path):
     want[1]["sum_y"] += 1
     with fails_at("frame 1, record field sum_y: expected", tmp_path / "blobs.vcd"):
         run(frames, [None] * len(frames), [(96, 1)] * len(frames), 1, tmp_path, want)
-
-
-@pytest.mark.parametrize("seed, well_formed", CHECKS)
-def test_sky_limit(seed, well_formed, tmp_path):
-    rng = np.random.default_rng(seed)
-    sizes = [(1, 1), (7, 20), (20, 7), (13, 33), (1, 40), (30, 64)]
-    frames = []
-    for shape in sizes:
-        frame = rng.random(shape) < 0.05
-        frame[int(rng.integers(0, shape[0])):] |= rng.random((1, shape[1])) < rng.random()
-        frames.append(frame)
-    densities = [int(v) for v in rng.integers(0, 30, len(frames))]
-    # A row of exactly width // density pixels is dense, one pixel fewer is not.
-    edge = np.zeros((6, 40), bool)
-    edge[2, :3] = edge[4, :4] = True
-    frames += [edge, edge]
-    densities += [10, 13]
-
-    def setup(ctx, dut, n):
-        ctx.set(dut.density, densities[n])
-
-    # The limit as a record of one field, as the cocotb testbench reads it.
-    check_record_kernel(
-        lambda: SkyLimit(max_width=64, max_height=64, well_formed=well_formed),
-        [f.astype(int) for f in frames],
-        [{"limit": sky_limit(f, d) if d else f.shape[0]} for f, d in zip(frames, densities)],
-        in_layout=pixel_layout(1), out_layout=data.StructLayout({"limit": unsigned(7)}),
-        seed=seed, gaps=seed_gaps(seed, full_rate=True), setup=setup,
-        vcd=tmp_path / "sky_limit.vcd")
 
 
 @pytest.mark.parametrize("seed, well_formed", CHECKS)

@@ -2,7 +2,8 @@
 
 import pytest
 
-from lanner.rtl.blobs import Blobs, SkyLimit
+from lanner.golden.system import SKY_DISTANCE
+from lanner.rtl.blobs import Blobs, SkyStepLimit
 from lanner.sim import runner
 from blob_cases import TIE_BREAKS, tie_break_frame
 from mismatch import cocotb_fails_at
@@ -11,7 +12,7 @@ MODULE = "lanner.sim.testbench.blobs"
 SHAPES = [[1, 1], [7, 3], [3, 7], [1, 17], [17, 1], [19, 13]]
 # "scored": the blob stage as the top builds it with the local contrast, 8-bit scores.
 KERNELS = {"blobs": Blobs, "scored": lambda **sizes: Blobs(score_bits=8, **sizes),
-           "sky": SkyLimit}
+           "sky": lambda **sizes: SkyStepLimit(distance=SKY_DISTANCE, **sizes)}
 
 
 @pytest.fixture(scope="module", params=sorted(KERNELS))

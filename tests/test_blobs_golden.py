@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 import scipy.ndimage as ndi
 
-from lanner.golden.blobs import (Scored, blobs, fast_sky_step_limit, select, sky_limit,
-                                 sky_step_limit)
+from lanner.golden.blobs import Scored, blobs, fast_sky_step_limit, select, sky_step_limit
 from lanner.golden.centroid import Moments
 from blob_cases import TIE_BREAKS, tie_break_frame
 
@@ -191,23 +190,6 @@ def test_select_rejects_bad_parameters():
         select([], 0, 1)
     with pytest.raises(ValueError, match="min_count must be a positive integer"):
         select([], 4, -1)
-
-
-def test_sky_limit_is_the_first_dense_row():
-    rng = np.random.default_rng(3)
-    image = np.zeros((50, 200), bool)
-    image[10, 40:45] = True                  # an aircraft: not dense
-    image[30:] = rng.random((20, 200)) < 0.3
-    counts = ndi.sum_labels(image, np.arange(50)[:, None].repeat(200, 1), np.arange(50))
-    expected = next(y for y, n in enumerate(counts) if n >= 10)
-    assert sky_limit(image, 20) == expected
-    # A row of exactly width // density pixels is dense, one pixel fewer is not.
-    edge = np.zeros((6, 40), bool)
-    edge[2, :3] = edge[4, :4] = True
-    assert sky_limit(edge, 10) == 4 and sky_limit(edge, 13) == 2
-    assert sky_limit(np.zeros((7, 9), bool), 20) == 7
-    with pytest.raises(ValueError, match="density must be a positive integer"):
-        sky_limit(image, 0)
 
 
 def _step_oracle(image, distance, step):

@@ -226,9 +226,9 @@ def test_run_downscale_fits_a_frame_too_large_for_the_device(tmp_path):
     small = cv2.resize(frame, (1600, 400), interpolation=cv2.INTER_AREA)
     cv2.imwrite(str(tmp_path / "small.png"), small)
     # The sky estimate off: a first frame without a horizon has no sky rows otherwise.
-    assert main(["run", str(tmp_path / "big.png"), "--downscale", "3", "--set", "sky_density=0",
+    assert main(["run", str(tmp_path / "big.png"), "--downscale", "3", "--set", "sky_step=0",
                  "--out", str(tmp_path / "big.jsonl")]) == 0
-    assert main(["run", str(tmp_path / "small.png"), "--set", "sky_density=0",
+    assert main(["run", str(tmp_path / "small.png"), "--set", "sky_step=0",
                  "--out", str(tmp_path / "small.jsonl")]) == 0
     assert (tmp_path / "big.jsonl").read_text() == (tmp_path / "small.jsonl").read_text()
     blob = read_results(tmp_path / "big.jsonl")[0]["blob"]

@@ -14,8 +14,8 @@ import pytest
 
 import lanner.golden._strips as strips_module
 from lanner.golden.blobs import (BlobTable, Scored, _roots, blobs, fast_blobs,
-                                 fast_gated_candidate, fast_sky_limit, gated_candidate, select,
-                                 sky_limit)
+                                 fast_gated_candidate, fast_sky_step_limit, gated_candidate,
+                                 select, sky_step_limit)
 from lanner.golden.centroid import Moments, centroid, gated
 from lanner.golden.contrast import (FAST_MAX_S, contrast, fast_contrast,
                                    fast_contrast_and_score, fast_score, score)
@@ -327,13 +327,16 @@ def test_contrast_rejects_as_the_definition():
 
 # --- sky limit, blob table, gate stage ----------------------------------------------------------
 
-def test_sky_limit():
+def test_sky_step_limit():
     rng = np.random.default_rng(13)
     shapes = [random_shape(rng) for _ in range(100)] + EDGE_SHAPES
     for shape in shapes:
-        for image in (random_binary(rng, shape), np.zeros(shape, bool), np.ones(shape, bool)):
-            for density in (1, 3, 20, 1000):
-                assert fast_sky_limit(image, density) == sky_limit(image, density), shape
+        stepped = rng.integers(0, 256, shape).astype(np.uint8)
+        stepped[shape[0] // 2:] //= 2
+        for image in (stepped, np.zeros(shape, np.uint8), np.full(shape, 255, np.uint8)):
+            for distance, step in ((1, 0), (8, 5), (3, 40), (8, 255)):
+                assert (fast_sky_step_limit(image, distance, step)
+                        == sky_step_limit(image, distance, step)), shape
 
 
 def random_gate(rng, shape):
@@ -547,7 +550,7 @@ CONFIGS = {
     "defaults": Config(),
     "dark, window 31": Config(polarity=Polarity.DARK, k_g=31, c_g=12),
     "bright, low offsets": Config(polarity=Polarity.BRIGHT, c_g=4, k_r=3, c_r=-2),
-    "recall cap 2, no sky limit": Config(max_passes=2, sky_density=0, blob_min=1),
+    "recall cap 2, no sky limit": Config(max_passes=2, sky_step=0, blob_min=1),
     "small blobs, quick confirmation": Config(blob_max=8, confirm_n=1, confirm_m=1,
                                               kalman=Params(miss_limit=2)),
 }

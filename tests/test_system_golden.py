@@ -119,7 +119,7 @@ def test_sky_limit_from_dense_rows_without_attitude():
     assert records[0].sky == 0 and records[0].blob.count == 0
     assert all(r.sky < 100 for r in records[1:]) and records[-1].detected
     # With the estimate off, every row is sky from the first frame on: the ground is gated in.
-    records = run(frames, Config(sky_density=0))
+    records = run(frames, Config(sky_step=0))
     assert all(r.sky == 120 for r in records) and records[0].global_moments.ymax >= 100
 
 
@@ -197,7 +197,7 @@ def test_a_silhouette_at_the_background_level_is_measured_by_its_binary_centroid
     ramp = (249 - 3 * np.arange(64)).astype(np.uint8)
     frame = np.tile(ramp, (60, 1))
     frame[30, 2:9] = frame[29:32, 6] = 207      # the left arm longer: the centroid off-column
-    cfg = Config(polarity=Polarity.DARK, polarity_l=Polarity(0), sky_density=0)
+    cfg = Config(polarity=Polarity.DARK, polarity_l=Polarity(0), sky_step=0)
     records = run([frame] * 6, cfg)
     assert records[-1].detected
     for record in records:

@@ -94,7 +94,7 @@ def test_weights_off_by_configuration(model):
 def test_a_silhouette_without_weight_measures_its_binary_centroid(model):
     """Black frames, every pixel marked (offsets 0, no sky limit): the background is 0 and so is
     every weight; both devices measure the silhouette's binary centroid, not a division by 0."""
-    config = Config(c_g=0, c_r=0, sky_density=0)
+    config = Config(c_g=0, c_r=0, sky_step=0)
     golden = check(model, config_packet(config) + b"".join(
         frame_packet(np.zeros((40, 40), np.uint8), n + 1) for n in range(6)))
     assert [(r.x, r.y) for r in results(golden) if r.detected] == [(19.5 * 2 ** 16,) * 2] * 3

@@ -1,7 +1,8 @@
 """cocotb testbench of the blob stage and the sky limit against their golden twins.
 
 Configuration: ``kernel`` (``blobs``, ``scored``: the blob stage with 8-bit scores above each
-mark, as the top on builds with the local contrast, or ``sky``), ``max_width``, ``max_height``,
+mark, as the top on builds with the local contrast, or ``sky``: the sky limit on gray frames with
+a step, distance 8), ``max_width``, ``max_height``,
 ``seeds``, ``shapes``, ``flip``, ``frames`` (binary frames given by the test, as lists of rows).
 """
 
@@ -12,8 +13,9 @@ from amaranth.lib import data
 from amaranth.utils import bits_for
 
 from lanner import golden
-from lanner.golden.blobs import blobs, select, sky_limit
+from lanner.golden.blobs import blobs, select, sky_step_limit
 from lanner.golden.centroid import gated
+from lanner.golden.system import SKY_DISTANCE
 from lanner.rtl.centroid import gate_layout, moments_layout
 from lanner.sim.cocotb_stream import config
 from lanner.sim.frames import pack
@@ -27,15 +29,15 @@ def make_tb(dut):
     cfg = config()
     width, height = cfg["max_width"], cfg["max_height"]
     if cfg["kernel"] == "sky":
-        def reference(frame, density=20):
-            return {"limit": sky_limit(frame.astype(bool), density) if density else frame.shape[0]}
+        def reference(frame, step=5):
+            return {"limit": sky_step_limit(frame.astype(np.uint8), SKY_DISTANCE, step)}
 
-        def setup(dut, density=20):
-            dut.density.value = density
+        def setup(dut, step=5):
+            dut.step.value = step
 
-        tb = KernelTB(dut, golden=reference, setup=setup, in_bits=1, window=1,
+        tb = KernelTB(dut, golden=reference, setup=setup, in_bits=8, window=1,
                       out_layout=data.StructLayout({"limit": unsigned(bits_for(height))}))
-        tb.frame = binary_frame
+        tb.frame = _stepped_frame
         return tb
 
     scored = cfg["kernel"] == "scored"
@@ -58,6 +60,14 @@ def make_tb(dut):
     return tb
 
 
+def _stepped_frame(rng, rows, cols, density=0.5):
+    """A gray sky with noise whose rows from a random one on are darker, the more so the
+    larger ``density``."""
+    frame = 120 + rng.integers(-4, 5, (rows, cols))
+    frame[int(rng.integers(0, rows)):] -= int(density * 150)
+    return frame.astype(np.uint8)
+
+
 def _scored_frame(rng, rows, cols, density=0.5):
     """A binary frame with a score above each mark: few levels (peaks tie) or all 256."""
     levels = int(rng.choice([3, 256]))
@@ -66,14 +76,14 @@ def _scored_frame(rng, rows, cols, density=0.5):
 
 @cocotb.test()
 async def random_frames(dut):
-    """Odd sizes and densities from sparse to merged; blob limits, gates or sky densities."""
+    """Odd sizes and densities from sparse to merged; blob limits, gates or sky steps."""
     tb = make_tb(dut)
     async for rng in tb.each_seed():
         frames = [tb.frame(rng, r, c, d) for r, c in tb.cfg["shapes"]
                   for d in (0.0, 0.05, 0.3, 0.6)]
         if tb.cfg["kernel"] == "sky":
-            for density in (0, 1, 4, 20):
-                await tb.run(frames, density=density)
+            for step in (0, 1, 5, 20):
+                await tb.run(frames, step=step)
         else:
             await tb.run(frames)
             await tb.run(frames[-8:], gate=(2, 1, 9, 7), max_side=5, min_count=1)

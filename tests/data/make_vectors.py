@@ -150,7 +150,7 @@ def kalman_sequences(rng):
 DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 4, "polarity_l": 3, "k_r": 7,
                   "c_r": 8, "weighted": 1, "margin": 20, "growth": 8,
                   "max_passes": 32, "blob_max": 96, "blob_min": 3, "sky_margin": 8,
-                  "sky_density": 20, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
+                  "sky_step": 5, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
 EMPTY = (0,) * 7
 
 
@@ -295,7 +295,7 @@ class System:
         elif self.sky_estimate is not None:
             limit = self.sky_estimate
         else:       # no estimate yet: no sky rows with the estimate on, all rows without it
-            limit = cfg["sky_margin"] if cfg["sky_density"] else height + cfg["sky_margin"]
+            limit = cfg["sky_margin"] if cfg["sky_step"] else height + cfg["sky_margin"]
         sky = min(max(limit - cfg["sky_margin"], 0), height)
         x, y, w, h = self.window
         if y + h > sky:
@@ -306,10 +306,12 @@ class System:
         if cfg["polarity_l"]:
             marks, score = local_contrast(gray, cfg["c_l"], cfg["polarity_l"])
             b1 |= marks
-        if cfg["sky_density"]:
-            counts = np.count_nonzero(b1, axis=1)
-            dense = np.flatnonzero(counts >= max(width // cfg["sky_density"], 1))
-            self.sky_estimate = int(dense[0]) if len(dense) else height
+        if cfg["sky_step"]:
+            # The first row whose mean steps by more than sky_step against the row 8 above.
+            sums = gray.astype(np.int64).sum(axis=1)
+            rows = [r for r in range(8, height)
+                    if abs(int(sums[r]) - int(sums[r - 8])) > cfg["sky_step"] * width]
+            self.sky_estimate = rows[0] if rows else height
         in_gate = b1 & inside(b1.shape, *gate)
         global_moments = moments(in_gate)
         blob = select(in_gate, cfg["blob_max"], cfg["blob_min"], score)
@@ -395,8 +397,6 @@ def system_sequences(rng):
     """(name, config, frames, horizons) of the three system sequences."""
     # 1. Default configuration: acquisition, confirmation, tracking, a short gap, colour frames,
     #    a block the tracked cross touches (its silhouette wider than the growth rule allows).
-    #    320 columns: the cross's row, 10 marks with the local contrast's, is not a dense row
-    #    (sky_density 20: 16 pixels; at 200 columns it was, and the sequence never acquired).
     frames, horizons = [], []
     for t in range(14):
         image = sky_frame(rng, (72, 320))
@@ -477,7 +477,7 @@ def config_payload(config):
     k = config["kalman"]
     return CONFIG.pack(*(config[name] for name in (
         "k_g", "c_g", "polarity", "c_l", "polarity_l", "k_r", "c_r", "weighted", "margin",
-        "growth", "max_passes", "blob_max", "blob_min", "sky_margin", "sky_density", "confirm_n",
+        "growth", "max_passes", "blob_max", "blob_min", "sky_margin", "sky_step", "confirm_n",
         "confirm_m")),
         *(k[name] for name in ("q", "q_wing", "r", "r_wing", "v_var", "miss_limit")))
 
