@@ -30,7 +30,7 @@ __all__ = ["VERSION", "MAGIC_PREFIX", "MAGIC", "END", "HEADER", "TRAILER", "Pack
            "record", "split_records", "RecordError", "RECORD_HEADER", "ERROR_PAYLOAD", "CONFIG",
            "RESULT", "INFO"]
 
-VERSION = 4                 # of this protocol: in the magic and in the INFO record
+VERSION = 5                 # of this protocol: in the magic and in the INFO record
 MAGIC_PREFIX = b"LNR"       # every packet of every version starts with it and its version byte
 MAGIC = MAGIC_PREFIX + bytes([VERSION])     # starts every host → device packet
 END = b"END\x00"            # starts every trailer (not with the prefix: it is no packet's magic)

@@ -24,7 +24,7 @@ derived from the model it checks cannot fail. What it computes:
   fractions.
 * ``device_vectors.npz``: a host byte stream (a configuration, an INFO, gray and colour frames,
   a corrupted frame, stray bytes, a packet of another protocol version, a reset) for the default
-  build and the device's answer, encoded from ``docs/protocol.md``'s tables (protocol version 4)
+  build and the device's answer, encoded from ``docs/protocol.md``'s tables (protocol version 5)
   with Python's ``struct`` and ``binascii.crc_hqx``.
 
 Rerun it only when a document's semantics change on purpose, and say so in the commit.
@@ -449,7 +449,7 @@ MOMENTS = "IQQHHHH"
 RESULT = struct.Struct("<IBB" + MOMENTS + MOMENTS + "H" + "HHHH" + "B" + MOMENTS + "BB" + "iii"
                        + "iiiIIIBBB")
 NO_HORIZON = -32768
-VERSION = 4
+VERSION = 5
 #: The default build (docs/protocol.md): frames to 2304 x 2304, ROI 128, window 15, the local
 #: contrast, the weighted centroid; INFO's sizes.
 BUILD = struct.pack("<HHHBBB", 2304, 2304, 128, 15, 3, 1)
