@@ -503,9 +503,12 @@ class SkyStepLimit(wiring.Component):
         found = Signal()
         pixel = i.p.data[0]
         sum_now = Mux(position.x == 0, 0, line_sum) + pixel
-        older = history[-1]
-        difference = Mux(sum_now > older, sum_now - older, older - sum_now)
-        steps = (position.y >= self._distance) & (difference > bound)
+        # |S - S_older| > bound as S - S_older > bound or S - S_older + bound < 0: one
+        # subtraction, no absolute value (area: the Cynthion's LUT4 budget).
+        difference = Signal(signed(sum_bits + 1))
+        m.d.comb += difference.eq(sum_now - history[-1])
+        below = difference + bound
+        steps = (position.y >= self._distance) & ((difference > bound) | below[-1])
         cur_found = found & ~start
         with m.If(position.ok):
             m.d.sync += line_sum.eq(sum_now)

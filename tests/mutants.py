@@ -268,7 +268,7 @@ MUTANTS = [
            "& (x >= cur_gate.x) & (x <= cur_gate.x + cur_gate.w))",
            ("tests/test_blobs_amaranth.py",)),
     Mutant("gateware sky limit: a step of exactly step · width steps", "rtl/blobs.py",
-           "(difference > bound)", "(difference >= bound)",
+           "((difference > bound) | below[-1])", "((difference >= bound) | below[-1])",
            ("tests/test_blobs_amaranth.py", "-k", "sky_step")),
     Mutant("gateware sky limit: the width one short", "rtl/blobs.py",
            "bound.eq(cur_step * (position.x + 1))", "bound.eq(cur_step * position.x)",
