@@ -21,22 +21,27 @@ BOARDS = sorted(TARGETS)
 
 @pytest.fixture(scope="module")
 def encounter():
-    """An overtaking intruder in low clouds, small frames every board takes."""
-    rendered = render_sequence(ENCOUNTERS["overtaking"], Camera(320, 160, 30.0), frames=16,
-                               fps=1.0, clouds="low", seed=4)
-    return [cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame, _ in rendered]
+    """An overtaking intruder in low clouds, small frames every board takes, with the horizon
+    rows the INS reports: without them the sky limit would stop at this narrow camera's haze,
+    which brightens by more than ``sky_step`` / 8 gray levels a row above the horizon
+    (``docs/system.md`` step 3)."""
+    rendered = list(render_sequence(ENCOUNTERS["overtaking"], Camera(320, 160, 30.0), frames=16,
+                                    fps=1.0, clouds="low", seed=4))
+    return ([cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame, _ in rendered],
+            [truth["horizon_row"] for _, truth in rendered])
 
 
 @pytest.mark.parametrize("backend", ["golden", "sim"])
 @pytest.mark.parametrize("board", BOARDS)
 def test_a_board_build_runs_with_its_defaults(board, backend, encounter):
+    frames, horizons = encounter
     build = TARGETS[board].build
     with open_transport(backend, build) as transport:
         session = Session(transport)
         assert session.info() == build
         session.configure()
-        records = list(session.run(encounter))
-    assert records == run(encounter, build.config, build.max_roi)
+        records = list(session.run(frames, horizons))
+    assert records == run(frames, build.config, build.max_roi, horizons)
     assert sum(record.detected for record in records) >= 4
 
 
