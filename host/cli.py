@@ -138,6 +138,16 @@ def _eval_summary(report):
         if name != "rule" and field["edr"] is not None:
             parts.append(f"{name} EDR {field['edr']:.2f} at "
                          f"{figure(field['false_alarms_per_hour'], '.1f')} false alarms per hour")
+    # The real data's figures: a run without renders has them alone.
+    for name in ("halmstad_dev", "halmstad", "aot"):
+        if name in report:
+            overall = report[name]["overall"]
+            parts.append(f"{name} {overall['labelled_frames']} labelled frames, detection rate "
+                         f"{figure(overall['detection_rate'], '.3f')}, false alarms per frame "
+                         f"{figure(overall['false_alarms_per_frame'], '.4f')}")
+    if "aot_false_alarms" in report:
+        parts.append(f"AOT stills false alarms per frame "
+                     f"{figure(report['aot_false_alarms']['false_alarms_per_frame'], '.2f')}")
     if "targets" in report:
         goals = report["targets"].values()
         measured = [goal for goal in goals if goal["measured"]]

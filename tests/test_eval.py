@@ -122,6 +122,10 @@ def test_real_layouts_on_the_local_cluster_equal_the_serial_run(real_layouts, tm
                              "--out", str(tmp_path / "engine")], capture_output=True, text=True)
     assert engine.returncode == 0 and len(engine.stderr.splitlines()) == 1, engine.stderr
     assert engine.stderr.startswith("lanner eval: aot EDR 1.00")
+    # Without renders the real data's figures are the line's news, not "no unit finished".
+    assert ("; halmstad 80 labelled frames, detection rate 0.900, false alarms per frame 0.0000; "
+            "aot 120 labelled frames, detection rate 0.933, false alarms per frame 0.0000; "
+            "report in ") in engine.stderr
     report = (tmp_path / "serial" / "report.json").read_text()
     assert (tmp_path / "engine" / "report.json").read_text() == report
     report = json.loads(report)
