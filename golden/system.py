@@ -234,8 +234,7 @@ class System:
         for name in ("blob_max", "blob_min", "confirm_m", "confirm_n"):
             _check.positive(getattr(config, name), name)
         for name in ("sky_margin", "sky_step"):
-            if _check.integer(getattr(config, name), name) < 0:
-                raise ValueError(f"{name} must not be negative, not {getattr(config, name)}")
+            _check.non_negative(getattr(config, name), name)
         if config.confirm_n > config.confirm_m:
             raise ValueError(f"confirm_n must be at most confirm_m ({config.confirm_m}), "
                              f"not {config.confirm_n}")
