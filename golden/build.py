@@ -63,8 +63,9 @@ class Build:
     config : Config, optional
         The configuration the device starts with and the host sends when the user gives none;
         by default :class:`~lanner.golden.system.Config`'s defaults with the windows cut to
-        ``max_window`` and the local contrast and the weights off without them. It must be one the build
-        runs.
+        ``max_window``, the local contrast and the weights off without them, and without the
+        local contrast the global threshold on at ``c_g`` 20 (its marks are then the only ones).
+        It must be one the build runs.
 
     Raises
     ------
@@ -87,7 +88,8 @@ class Build:
         config = self.config
         if config is None:
             config = Config()
-            config = config._replace(k_g=min(config.k_g, self.max_window),
+            config = config._replace(c_g=config.c_g if self.contrast else 20,
+                                     k_g=min(config.k_g, self.max_window),
                                      k_r=min(config.k_r, self.max_window),
                                      polarity_l=Polarity(min(config.polarity_l, self.contrast)),
                                      weighted=min(config.weighted, self.weights))

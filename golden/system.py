@@ -119,7 +119,8 @@ class Config(NamedTuple):
 
     Members
     -------
-    k_g, c_g, polarity : global threshold window, offset and polarity.
+    k_g, c_g, polarity : global threshold window, offset and polarity; ``c_g`` 255 (the
+        default) marks nothing, so that the local contrast's marks alone make b1.
     c_l, polarity_l : local-contrast threshold (half gray levels) and polarity, whose marks join
         the global threshold's (0: the stage off; a build without it takes only 0).
     k_r, c_r : ROI thresholds' window and offset (both polarities).
@@ -140,7 +141,7 @@ class Config(NamedTuple):
     kalman : :class:`~lanner.golden.kalman.Params`.
     """
     k_g: int = 15
-    c_g: int = 20
+    c_g: int = 255
     polarity: Polarity = Polarity.BOTH
     c_l: int = 4
     polarity_l: Polarity = Polarity.BOTH

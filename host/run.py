@@ -213,8 +213,14 @@ class Summary:
         if not self.searched:
             return "everything was below the horizon: the sky limit left no row to search"
         if not self.thresholded:
-            return (f"no candidate passed the threshold: no pixel of the sky was {cfg.c_g} "
-                    f"grey levels off its {cfg.k_g}x{cfg.k_g} mean")
+            # The marks that were on: the global threshold's (255 marks nothing) and the
+            # local contrast's.
+            marks = [f"{cfg.c_g} grey levels off its {cfg.k_g}x{cfg.k_g} mean"] * (cfg.c_g < 255)
+            marks += [f"{cfg.c_l / 2:g} grey levels off every opposite pair of the 3x3 cells "
+                      f"around its own (the local contrast)"] * bool(cfg.polarity_l)
+            return ("no candidate passed the threshold: no pixel of the sky was "
+                    + (" nor ".join(marks) or "marked (the global threshold's c_g is 255 and "
+                                              "the local contrast is off)"))
         if not self.candidates:
             return (f"pixels passed the threshold but never formed a candidate (a blob of at "
                     f"least {cfg.blob_min} pixels within {cfg.blob_max}x{cfg.blob_max})")

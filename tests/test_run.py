@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from lanner.golden.system import Config
+from lanner.golden.threshold import Polarity
 from lanner.host.cli import main
 from lanner.host.estimate import FIELD_OF_VIEW, FRAME_RATE
 from lanner.host.run import OutputError, RecordFile, Summary, run
@@ -88,8 +89,8 @@ def test_records_on_standard_output(tmp_path, capsys):
     assert not (tmp_path / "-").exists()
 
 
-def summarise(records):
-    summary = Summary(Config())
+def summarise(records, config=Config()):
+    summary = Summary(config)
     for r in records:
         summary.add(r)
     return summary
@@ -105,8 +106,8 @@ def found(count=1):
     ([record(n, sky_rows=0) for n in range(5)],
      "everything was below the horizon: the sky limit left no row to search"),
     ([record(n) for n in range(5)],
-     "no candidate passed the threshold: no pixel of the sky was 20 grey levels off its 15x15 "
-     "mean"),
+     "no candidate passed the threshold: no pixel of the sky was 2 grey levels off every "
+     "opposite pair of the 3x3 cells around its own (the local contrast)"),
     ([record(n, **{"global": found()}) for n in range(5)],
      "pixels passed the threshold but never formed a candidate (a blob of at least 3 pixels "
      "within 96x96)"),
@@ -121,6 +122,19 @@ def found(count=1):
 def test_the_last_line_says_why_nothing_was_detected(records, why):
     line = summarise(records).line()
     assert line.endswith(f"0 detected, 0 tracks, 0 dropped; no detection: {why}"), line
+
+
+@pytest.mark.parametrize("config, marks", [
+    (Config(c_g=20, polarity_l=Polarity(0)), "20 grey levels off its 15x15 mean"),
+    (Config(c_g=20, k_g=7, c_l=7), "20 grey levels off its 7x7 mean nor 3.5 grey levels off "
+                                   "every opposite pair of the 3x3 cells around its own (the "
+                                   "local contrast)"),
+    (Config(polarity_l=Polarity(0)), "marked (the global threshold's c_g is 255 and the local "
+                                     "contrast is off)"),
+])
+def test_a_run_without_marks_names_the_marks_that_were_on(config, marks):
+    line = summarise([record(n) for n in range(5)], config).line()
+    assert line.endswith(f"no candidate passed the threshold: no pixel of the sky was {marks}")
 
 
 def test_the_last_line_counts_tracks_and_names_the_first_detection():

@@ -76,7 +76,7 @@ def test_acquisition_takes_the_largest_compact_blob_without_the_local_contrast()
     for frame in frames:
         frame[5:8, 5] = 90          # a 3-pixel speck: smaller than the target
         frame[100:103, :] = 60      # a band across the frame: too wide to be a candidate
-    records = run(frames, Config(polarity_l=Polarity(0)))
+    records = run(frames, Config(c_g=20, polarity_l=Polarity(0)))
     # Frame 0 has no sky rows (no horizon, no estimate yet): frame 1 acquires.
     assert records[1].blob.xmin == truth[1][0] - 4
     assert records[2].measured and abs((records[2].silhouette.xmin + records[2].roi.x)
@@ -86,7 +86,9 @@ def test_acquisition_takes_the_largest_compact_blob_without_the_local_contrast()
 def test_acquisition_takes_the_highest_peak_then_the_largest():
     """With the local contrast the blob of the highest peak score wins: the isolated speck
     stands out more than the target's cross, whose arms reach its neighbour cells; among blobs
-    of equal peaks the largest."""
+    of equal peaks the largest. The global threshold's marks join (``c_g`` 20), so that the
+    target's blob is its whole cross."""
+    cfg = Config(c_g=20)
     frames, truth = moving_target(frames=1)
     frame = frames[0]
     frame[5:8, 5] = 90
@@ -94,11 +96,11 @@ def test_acquisition_takes_the_highest_peak_then_the_largest():
              ((slice(5, 8), 5), (slice(truth[0][1] - 1, truth[0][1] + 2),
                                  slice(truth[0][0] - 4, truth[0][0] + 5)))]
     assert peaks[0] > peaks[1]
-    blob = run([frame, frame])[1].blob      # frame 0 has no sky rows: frame 1 acquires
+    blob = run([frame, frame], cfg)[1].blob     # frame 0 has no sky rows: frame 1 acquires
     assert blob.xmin <= 5 <= blob.xmax and blob.ymax <= 8
     twin = frame.copy()
     twin[5:8, 5] = frame[5:8, 9]    # no speck: the target is the one candidate
-    assert run([twin, twin])[1].blob.xmin == truth[0][0] - 4
+    assert run([twin, twin], cfg)[1].blob.xmin == truth[0][0] - 4
 
 
 def test_nothing_below_the_sky_limit():
@@ -197,7 +199,7 @@ def test_a_silhouette_at_the_background_level_is_measured_by_its_binary_centroid
     ramp = (249 - 3 * np.arange(64)).astype(np.uint8)
     frame = np.tile(ramp, (60, 1))
     frame[30, 2:9] = frame[29:32, 6] = 207      # the left arm longer: the centroid off-column
-    cfg = Config(polarity=Polarity.DARK, polarity_l=Polarity(0), sky_step=0)
+    cfg = Config(c_g=20, polarity=Polarity.DARK, polarity_l=Polarity(0), sky_step=0)
     records = run([frame] * 6, cfg)
     assert records[-1].detected
     for record in records:

@@ -147,7 +147,7 @@ def kalman_sequences(rng):
 
 # --- Per-frame system (docs/system.md) --------------------------------------------------------
 
-DEFAULT_CONFIG = {"k_g": 15, "c_g": 20, "polarity": 3, "c_l": 4, "polarity_l": 3, "k_r": 7,
+DEFAULT_CONFIG = {"k_g": 15, "c_g": 255, "polarity": 3, "c_l": 4, "polarity_l": 3, "k_r": 7,
                   "c_r": 8, "weighted": 1, "margin": 20, "growth": 8,
                   "max_passes": 32, "blob_max": 96, "blob_min": 3, "sky_margin": 8,
                   "sky_step": 5, "confirm_n": 3, "confirm_m": 4, "kalman": DEFAULT_KALMAN}
@@ -408,9 +408,10 @@ def system_sequences(rng):
         horizons.append(None)
     first = ("default configuration", DEFAULT_CONFIG, frames, horizons)
 
-    # 2. A tighter configuration: gate against a distractor, a horizon, ground found without it,
-    #    a block the ROI grows into, a track lost and acquired again at the image's edge.
-    config = dict(DEFAULT_CONFIG, margin=6, confirm_n=2, confirm_m=3, blob_max=12, max_passes=2,
+    # 2. A tighter configuration, with the global threshold's marks beside the contrast's: gate
+    #    against a distractor, a horizon, ground found without it, a block the ROI grows into, a
+    #    track lost and acquired again at the image's edge.
+    config = dict(DEFAULT_CONFIG, c_g=20, margin=6, confirm_n=2, confirm_m=3, blob_max=12, max_passes=2,
                   kalman=dict(DEFAULT_KALMAN, miss_limit=2))
     frames, horizons = [], []
     for t in range(16):
@@ -431,7 +432,7 @@ def system_sequences(rng):
 
     # 3. The peak decides: a large soft blob (many marks, a low local-contrast score) beside a
     #    small sharp one (few marks, a high score); by size the soft one would be acquired. The
-    #    host sends the horizon (the soft blob's rows would be dense).
+    #    host sends the horizon (the soft blob's rows would step the row sums).
     frames = []
     for t in range(8):
         image = sky_frame(rng, (64, 96))
