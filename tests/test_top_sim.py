@@ -189,8 +189,10 @@ def test_oversize_truncated_and_corrupt(model):
 # per millisecond.
 USB_HS_BULK = 53_248
 # The detector's frames on each board (the Cynthion's whole build, 2304 x 1152 on the 85F), in
-# high-contrast clouds: the most ROI work between frames, and a track (the Cynthion detects in
-# 16 of 20 frames, the 85F in 9).
+# high-contrast clouds: the most ROI work between frames, an ROI in 18 and 19 of the 20 frames
+# (the Cynthion detects in 16; the 85F, whose local contrast alone marks, in 1: its ROIs sit on
+# the clouds, grow to 127 px and take up to 6 recall passes, 1.7 times the work they took with
+# the global threshold's marks beside the contrast's, which found the aircraft in 9).
 # (frame size, clouds, the horizon sent): the 85F with each frame's horizon row, as the host sends
 # it from attitude data (without it the sky limit of high-contrast clouds lies in their top rows
 # and the local contrast leaves nothing there to track, docs/eval.md); the Cynthion without it
@@ -224,7 +226,7 @@ def test_board_build_at_usb_rate(board):
     got = b"".join(model.feed(one, rate=rate) for one in packets)
     golden = Device(build).feed(b"".join(packets))
     assert first_difference(golden, got) is None
-    assert sum(r.detected for r in results(golden)) > 5
+    assert sum(r.roi.w > 0 for r in results(golden)) > 15
     together = FastModel(build)
     assert first_difference(golden, together.feed(b"".join(packets), rate=rate)) is None
     usb = {"rx_depth": RX_DEPTH, "rx_more": RX_MORE, **target.usb}
