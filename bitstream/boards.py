@@ -61,6 +61,9 @@ class Target:
     usb : dict or None
         Keyword arguments of the board's :class:`lanner.rtl.usb.UsbDevice` (its FIFO depths;
         ``{}``: the device's defaults); None: the board has no USB device.
+    seed : int
+        nextpnr's placement seed when ``lanner build`` is given none: one this design meets
+        timing with and routes in minutes at (docs/hardware.md, "Seeds").
     """
     name: str
     board: str
@@ -70,6 +73,7 @@ class Target:
     make_design: Callable = field(repr=False)
     overrides: dict = field(default_factory=dict)
     usb: dict | None = None
+    seed: int = 1
 
     def platform(self):
         """A fresh instance of the board's Amaranth platform."""
@@ -199,7 +203,10 @@ TARGETS = {
         # What arrives at the bulk rate during a frame's ROI work: a full 128 x 128 ROI with up
         # to 6 recall passes (real targets take 2 to 4) before the host is NAKed; one FIFO, as
         # block RAM is plenty on the 85F.
-        usb={"rx_depth": 131072, "rx_more": 0}),
+        usb={"rx_depth": 131072, "rx_more": 0},
+        # At seed 1 nextpnr's router took an hour on the build with the local contrast's marks
+        # alone (3½ minutes at seed 2; docs/hardware.md, "Seeds").
+        seed=2),
 }
 
 

@@ -76,8 +76,16 @@ def parse_nextpnr_report(report, budget=None):
     return fields
 
 
-def build(board, out_dir, *, seed=1):
+def nextpnr_options(seed):
+    """nextpnr's options: its JSON report, the placement seed."""
+    # A missed target is reported, not fatal: report.json says by how much.
+    return f"--report {NEXTPNR_REPORT} --seed {seed} --timing-allow-fail"
+
+
+def build(board, out_dir, *, seed=None):
     """Build ``board``'s bitstream into ``out_dir``; write and return its report.
+
+    ``seed``: nextpnr's placement seed; None: the board's (:attr:`Target.seed`).
 
     Raises
     ------
@@ -87,6 +95,7 @@ def build(board, out_dir, *, seed=1):
         A tool failed (the message names its log) or its report is unreadable.
     """
     target = find_target(board)
+    seed = target.seed if seed is None else seed
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
@@ -95,10 +104,7 @@ def build(board, out_dir, *, seed=1):
         # LUNA builds on Amaranth's deprecated Record; that is its business, not the user's.
         warnings.simplefilter("ignore", DeprecationWarning)
         plan = platform.prepare(target.design(), NAME,
-                                **target.overrides,
-                                # A missed target is reported, not fatal: report.json says by how much.
-                                nextpnr_opts=f"--report {NEXTPNR_REPORT} --seed {seed} "
-                                             "--timing-allow-fail")
+                                **target.overrides, nextpnr_opts=nextpnr_options(seed))
     plan.extract(out_dir)
     log = out_dir / "build.log"
     with open(log, "w") as output:

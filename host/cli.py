@@ -439,9 +439,9 @@ def _parser():
     build.add_argument("--no-budget", action="store_true",
                        help="do not fail when the design exceeds the board's data-sheet budget "
                             "(timing still counts)")
-    build.add_argument("--seed", type=_positive_int, default=1,
-                       help="nextpnr's placement seed (default: %(default)s); timing varies "
-                            "with it (docs/hardware.md)")
+    build.add_argument("--seed", type=_positive_int,
+                       help="nextpnr's placement seed (default: the board's, docs/hardware.md); "
+                            "timing and routing time vary with it")
     build.set_defaults(handler=_build)
     return parser
 

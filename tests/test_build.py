@@ -237,10 +237,29 @@ def test_cli_builds_the_board_and_seed_asked_for(monkeypatch, tmp_path, capsys):
         asked.append((board, seed))
         return canned_report(tmp_path, TARGETS[board].budget, ECPIX5_REPORT)
     monkeypatch.setattr(flow, "build", build)
-    assert main(["build", "--board", "ecpix5-85f", "--seed", "2", "--out", str(tmp_path)]) == 0
-    assert asked == [("ecpix5-85f", 2)]
+    assert main(["build", "--board", "ecpix5-85f", "--seed", "3", "--out", str(tmp_path)]) == 0
+    assert asked == [("ecpix5-85f", 3)]
     out = capsys.readouterr().out
     assert "sync 73.6/62.5 MHz, usb 108.5/60.0 MHz" in out and "within budget" in out
+
+
+@pytest.mark.parametrize("board, seed, expected", [
+    ("cynthion", None, 1), ("ecpix5-85f", None, 2), ("ecpix5-85f", 5, 5),
+])
+def test_the_flow_places_with_the_board_s_seed_unless_told_one(monkeypatch, tmp_path, board,
+                                                                seed, expected):
+    # Stopped at the platform: the options nextpnr would be run with.
+    class Stop(Exception):
+        pass
+
+    class Platform:
+        def prepare(self, design, name, **options):
+            raise Stop(options["nextpnr_opts"])
+    monkeypatch.setattr(flow, "find_target", lambda name: dataclasses.replace(
+        TARGETS[name], make_platform=Platform, make_design=lambda target: None))
+    with pytest.raises(Stop) as stop:
+        flow.build(board, tmp_path, seed=seed)
+    assert re.search(r"--seed (\d+)", str(stop.value)).group(1) == str(expected)
 
 
 def test_cli_build_missed_timing(monkeypatch, tmp_path, capsys):
