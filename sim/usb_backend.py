@@ -222,6 +222,7 @@ class SimulatedBackend(usb.backend.IBackend):
             count = min(len(buff), len(self.incoming))
             buff[:count] = type(buff)(buff.typecode, self.incoming[:count])
             del self.incoming[:count]
+            self.changed.notify_all()
             return count
 
     def clear_halt(self, dev_handle, ep):

@@ -25,7 +25,9 @@ DEVICE_QUALIFIER = 6          # descriptor type (USB 2.0 table 9-5)
 
 
 class UnplugAfter:
-    """The simulated gateware, vanishing from the bus while taking its ``packets``-th packet."""
+    """The simulated gateware, vanishing from the bus while taking its ``packets``-th packet,
+    once the host has read every record sent before it (so that the records the host must keep
+    do not depend on when its reader thread runs)."""
 
     def __init__(self, packets):
         self.device, self.left, self.backend = FastModel(), packets, None
@@ -33,6 +35,8 @@ class UnplugAfter:
     def feed(self, data):
         self.left -= 1
         if self.left == 0:
+            # Called within bulk_write, which holds the backend's condition: waiting releases it.
+            assert self.backend.changed.wait_for(lambda: not self.backend.incoming, timeout=30)
             self.backend.unplug()
         return self.device.feed(data)
 
