@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 from amaranth.hdl import *
 
-from ..golden.build import DEFAULT_BUILD, Build
+from ..golden.build import C_G_WITHOUT_CONTRAST, DEFAULT_BUILD, Build
 from ..golden.system import Config
 from ..golden.threshold import Polarity
 
@@ -179,11 +179,11 @@ TARGETS = {
         name="cynthion", board="Cynthion r1.4", make_platform=_cynthion, make_design=_Cynthion,
         # Windows to 7, ROI 64 and frames to 640 x 512 fit the 12F, the local-contrast stage
         # and the weighted centroid do not (docs/hardware.md); the defaults are measured on this build (docs/eval.md).
-        # Without the local contrast the global threshold marks every candidate: its offset
-        # is 20, not the default build's 255 (off; docs/system.md step 1).
+        # Without the local contrast the global threshold marks every candidate (its offset
+        # on, not the default build's 255).
         build=Build(max_width=640, max_height=512, max_roi=64, max_window=7, contrast=0,
                     weights=0, config=Config(k_g=7, k_r=7, polarity_l=Polarity(0), weighted=0,
-                                             c_g=20)),
+                                             c_g=C_G_WITHOUT_CONTRAST)),
         budget={"lut4": 12_000, "ff": 12_000, "ebr": 32, "mult18": 28},
         overrides={
             # LUNA's descriptor ROM (55 words) in block RAM, not logic: one EBR for ~270 LUT4.

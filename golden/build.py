@@ -14,9 +14,14 @@ from .kalman import Params
 from .system import Config
 from .threshold import Polarity
 
-__all__ = ["Build", "DEFAULT_BUILD", "config_values", "config_from_values", "check_config"]
+__all__ = ["Build", "DEFAULT_BUILD", "C_G_WITHOUT_CONTRAST", "config_values", "config_from_values",
+           "check_config"]
 
 _KALMAN = Params._fields
+
+#: The global threshold's offset in a build without the local contrast, whose marks are then
+#: the only ones (the default build's ``Config`` has it off, 255; docs/system.md step 2).
+C_G_WITHOUT_CONTRAST = 20
 
 
 def config_values(config):
@@ -88,7 +93,7 @@ class Build:
         config = self.config
         if config is None:
             config = Config()
-            config = config._replace(c_g=config.c_g if self.contrast else 20,
+            config = config._replace(c_g=config.c_g if self.contrast else C_G_WITHOUT_CONTRAST,
                                      k_g=min(config.k_g, self.max_window),
                                      k_r=min(config.k_r, self.max_window),
                                      polarity_l=Polarity(min(config.polarity_l, self.contrast)),
