@@ -598,14 +598,28 @@ def targets(rendered, rendered_frames, halmstad=None):
     real = halmstad["overall"] if halmstad is not None else {}
     result["real_detection_rate"] = goal(real.get("detection_rate"), 0.9, False)
     result["real_false_alarms_per_frame"] = goal(real.get("false_alarms_per_frame"), 0.01, True)
-    centred = [f["error_px"] for f in rendered_frames
+    centred = [f for f in rendered_frames
                if f["hit"] and f["clouds"] != "high" and 8 <= f["wing_px"] < 15]
     result["centroid_rms_px_wing_8_15px"] = goal(
-        float(np.sqrt(np.mean(np.square(centred)))) if centred else None, 0.15, True,
-        hits=len(centred))
+        float(np.sqrt(np.mean(np.square([f["error_px"] for f in centred])))) if centred else None,
+        0.15, True, hits=len(centred), rms_about_case_means_px=_rms_about_case_means(centred))
     result["tcpa_within_10pct_from_5s_after_first_detection"] = goal(
         _tcpa_share(far, within=0.10, after_s=5.0) if far else None, 0.90, False)
     return result
+
+
+def _rms_about_case_means(frames):
+    """The centroid error's RMS (px) once each case's mean error vector is taken out: what is
+    left when a constant offset per case (the measured centre's place on the aircraft against
+    the truth's, its body origin) is not counted. None without frames."""
+    by_case = {}
+    for f in frames:
+        by_case.setdefault(f["case"], []).append((f["x"] - f["truth_x"], f["y"] - f["truth_y"]))
+    if not by_case:
+        return None
+    residuals = np.concatenate([errors - errors.mean(axis=0)
+                                for errors in map(np.array, by_case.values())])
+    return float(np.sqrt(np.mean(np.sum(np.square(residuals), axis=1))))
 
 
 def _tcpa_share(frames, within, after_s):

@@ -18,8 +18,9 @@ from aot_fixture import crossing_flight, shared_aot_root, write_aot
 from lanner.host.cli import main
 from lanner.golden.system import System
 from lanner.host.engine import Engine
-from lanner.host.evaluate import (SUITE_CAMERAS, Case, EMPTY, _score_rendered, _summary, case_unit,
-                                  evaluate_aot, evaluate_halmstad, merge_rendered, render_case,
+from lanner.host.evaluate import (SUITE_CAMERAS, Case, EMPTY, _rms_about_case_means,
+                                  _score_rendered, _summary, case_unit, evaluate_aot,
+                                  evaluate_halmstad, merge_rendered, render_case,
                                   steady_encounter, sweep, targets)
 from synthetic import halmstad_clip
 
@@ -80,6 +81,8 @@ def test_small_eval_on_a_cluster_that_loses_a_worker_equals_the_serial_run(tmp_p
                  "tcpa_within_10pct_from_5s_after_first_detection"):
         assert goals[name]["measured"] is False and goals[name]["met"] is None, name
     assert goals["detection_rate_worst_wing_bin_clear_low_medium"]["measured"]
+    centroid = goals["centroid_rms_px_wing_8_15px"]
+    assert 0 < centroid["rms_about_case_means_px"] <= centroid["value"]
     for name, goal in goals.items():
         value = goal["value"]
         if goal["measured"]:
@@ -275,6 +278,19 @@ def test_scoring_rules():
     summary = _summary([hit, miss, none], focal=1000.0)
     assert summary["detection_rate"] == 1 / 3 and summary["false_alarms_per_frame"] == 1 / 3
     assert summary["detection_rate_per_wing_px"] == {"3-5": {"frames": 3, "detection_rate": 1 / 3}}
+
+
+def test_the_centroid_s_rms_about_each_case_s_mean_leaves_out_constant_offsets_only():
+    def frames(case, offsets):
+        return [{"case": case, "x": 10.0 + dx, "y": 20.0 + dy, "truth_x": 10.0, "truth_y": 20.0}
+                for dx, dy in offsets]
+    # Offset by a constant per case: all of its error is that offset, none is left about it.
+    offset = frames("a", [(0.3, -0.4)] * 5) + frames("b", [(-0.5, 0.0)] * 3)
+    assert _rms_about_case_means(offset) == pytest.approx(0, abs=1e-12)
+    # Scatter stays: +-0.2 px in x about a mean of 0.1.
+    scatter = frames("a", [(0.3, 0.0), (-0.1, 0.0)] * 4)
+    assert _rms_about_case_means(scatter) == pytest.approx(0.2)
+    assert _rms_about_case_means([]) is None
 
 
 def rendered_case(encounter, clouds, errors, hit=True):
