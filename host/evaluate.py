@@ -217,6 +217,9 @@ def _summary(frames, focal=None):
         metres = [f["error_px"] * f["range_m"] / focal for f in hits]
         report["centroid_rms_m"] = float(np.sqrt(np.mean(np.square(metres))))
         report["wing_error_px_mean"] = float(np.mean([f["wing_error_px"] for f in hits]))
+        # The mean error vector: a constant offset of the measured centre against the truth's.
+        report["centroid_mean_error_px"] = [
+            float(np.mean([f[axis] - f[f"truth_{axis}"] for f in hits])) for axis in "xy"]
         report["detection_range_m"] = _detection_range(visible)
     return report
 

@@ -278,6 +278,7 @@ def test_scoring_rules():
     summary = _summary([hit, miss, none], focal=1000.0)
     assert summary["detection_rate"] == 1 / 3 and summary["false_alarms_per_frame"] == 1 / 3
     assert summary["detection_rate_per_wing_px"] == {"3-5": {"frames": 3, "detection_rate": 1 / 3}}
+    assert summary["centroid_mean_error_px"] == [1.5, 0.5]
 
 
 def test_the_centroid_s_rms_about_each_case_s_mean_leaves_out_constant_offsets_only():
