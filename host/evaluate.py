@@ -219,9 +219,14 @@ def _summary(frames, focal=None):
         report["wing_error_px_mean"] = float(np.mean([f["wing_error_px"] for f in hits]))
         # The mean error vector: a constant offset of the measured centre against the truth's.
         report["centroid_mean_error_px"] = [
-            float(np.mean([f[axis] - f[f"truth_{axis}"] for f in hits])) for axis in "xy"]
+            float(mean) for mean in np.mean([_error_vector(f) for f in hits], axis=0)]
         report["detection_range_m"] = _detection_range(visible)
     return report
+
+
+def _error_vector(frame):
+    """A hit's measured centre less the truth's, (x, y) px."""
+    return frame["x"] - frame["truth_x"], frame["y"] - frame["truth_y"]
 
 
 def _detection_range(frames, bin_m=250.0):
@@ -617,7 +622,7 @@ def _rms_about_case_means(frames):
     the truth's, its body origin) is not counted. None without frames."""
     by_case = {}
     for f in frames:
-        by_case.setdefault(f["case"], []).append((f["x"] - f["truth_x"], f["y"] - f["truth_y"]))
+        by_case.setdefault(f["case"], []).append(_error_vector(f))
     if not by_case:
         return None
     residuals = np.concatenate([errors - errors.mean(axis=0)
